@@ -241,7 +241,7 @@ def test_barrier_gradients_are_finite():
 
 
 def test_effects_compose_without_editing_core():
-    """A toy impulse-stage and measurement-stage effect, defined here, not in the package."""
+    """A toy impulse-stage and motion-stage effect, defined here, not in the package."""
 
     class Push:
         name, stage = "push", "impulse"
@@ -250,10 +250,10 @@ def test_effects_compose_without_editing_core():
             return pim.ExtraImpulse(jnp.array([p, 0.0]), 0.0, jnp.zeros(2), 0.0)
 
     class Scale:
-        name, stage = "scale", "measurement"
+        name, stage = "scale", "motion"
 
-        def apply(self, result, p):
-            return result._replace(body1=result.body1._replace(yaw_rate=p * result.body1.yaw_rate))
+        def apply(self, post, p):
+            return post._replace(yaw_rate1=p * post.yaw_rate1)
 
     col = pim.Collision(0.0, 74.63 * DEG, mu_frac=0.85)
     base = pim.impact(cf11002_body(), pim.Barrier(), col)
@@ -262,6 +262,18 @@ def test_effects_compose_without_editing_core():
     assert float(out.body1.yaw_rate) == pytest.approx(2 * float(base.body1.yaw_rate))
     grad = jax.grad(lambda p: pim.impact(cf11002_body(), pim.Barrier(), col, (Push(), Scale()), (p, 2.0)).body1.velocity[0])
     assert float(grad(0.0)) == pytest.approx(1 / 1619.0)
+
+
+def test_measurement_effects_are_refused_by_the_physics():
+    class Marker:
+        name, stage = "marker", "measurement"
+
+        def apply(self, measured, p):
+            return measured
+
+    col = pim.Collision(0.0, 74.63 * DEG, mu_frac=0.85)
+    with pytest.raises(ValueError, match="instruments.predict"):
+        pim.impact(cf11002_body(), pim.Barrier(), col, effects=(Marker(),), effect_params=(0.0,))
 
 
 @pytest.mark.parametrize(

@@ -70,7 +70,7 @@ def test_defaults_and_canonical_columns(tmp_path):
     assert (r.vehicle_label, r.outlier, r.vy0, r.omega0) == ("a", False, 0.0, 0.0)
     assert list(df.columns) == list(schema()["properties"])  # canonical names, schema order, no units
     assert math.isnan(r.yaw_inertia)  # optional, absent
-    assert df.attrs["schema_version"] == SCHEMA_VERSION == "1.0"
+    assert df.attrs["schema_version"] == SCHEMA_VERSION == "1.1"  # 1.1 only added optional columns
     assert df.attrs["source"].endswith("tests.csv")
 
 
@@ -225,7 +225,7 @@ def test_schema_file_is_valid_json_schema_with_si_default_units():
     assert spec["x-version"] == SCHEMA_VERSION
     assert spec["additionalProperties"] is False
     assert set(spec["required"]) == {"test_id", "configuration", "v0"}
-    si = {"length": "m", "mass": "kg", "speed": "m/s", "angle": "rad", "yaw_rate": "rad/s", "inertia": "kg*m^2", "dimensionless": ""}
+    si = {"length": "m", "mass": "kg", "speed": "m/s", "angle": "rad", "yaw_rate": "rad/s", "inertia": "kg*m^2", "impulse": "N*s", "dimensionless": ""}
     for name, prop in spec["properties"].items():
         assert prop["description"], name
         if prop["type"] == "number":

@@ -47,12 +47,14 @@ function ``apply(state, params)``:
 * ``"motion"``: ``apply(post, params)`` with a :class:`PostMotion` returns a
   modified :class:`PostMotion` (e.g. motion between separation and the
   measurement window);
-* ``"measurement"``: ``apply(result, params)`` with an :class:`ImpactResult`
-  returns the result as it would be measured.
+* ``"measurement"``: how an instrument sees the result (e.g. a video marker
+  that is not at the CG). Which instrument saw what is not physics, so these
+  are applied by :func:`bayes_sideswipe.instruments.predict`, not here;
+  :func:`impact` refuses them.
 
 Stages run in that order; within a stage, in the order given. Everything
 is a pure function of arrays, so ``jax.jit``, ``jax.vmap`` and ``jax.grad``
-work through the composition.
+work through the composition. Built-in effects: :mod:`bayes_sideswipe.effects`.
 """
 
 from typing import NamedTuple
@@ -109,6 +111,8 @@ class Contact(NamedTuple):
     u_t: jax.Array  # relative tangential velocity at C before
     normal_impulse: jax.Array  # P_n of the rigid-body solution
     tangential_impulse: jax.Array  # P_t of the rigid-body solution
+    velocity1: jax.Array  # pre-impact CG velocities (zeros for a barrier)
+    velocity2: jax.Array
 
 
 class ExtraImpulse(NamedTuple):
@@ -234,7 +238,7 @@ def _contact(s1, s2, collision):
         mu = mu_frac * mu0
     p_n = (1 + e) * u_n / (k_nn + mu * k_nt)
     contact = Contact(n, t, s1.r, s2.r, s1.inv_mass, s1.inv_inertia, s2.inv_mass,
-                      s2.inv_inertia, u_n, u_t, p_n, mu * p_n)
+                      s2.inv_inertia, u_n, u_t, p_n, mu * p_n, s1.velocity, s2.velocity)
     return contact, mu, mu0, mu_frac
 
 
@@ -283,6 +287,10 @@ def _split_effects(effects, effect_params):
         if effect.stage not in staged:
             raise ValueError(f"effect {effect.name!r}: stage {effect.stage!r} is not one of {STAGES}")
         staged[effect.stage].append((effect, params))
+    if staged["measurement"]:
+        names = [e.name for e, _ in staged["measurement"]]
+        raise ValueError(f"measurement-stage effects {names} act on what an instrument sees: "
+                         "pass them to bayes_sideswipe.instruments.predict, not pim.impact")
     return staged
 
 
@@ -327,8 +335,6 @@ def impact(body1, body2, collision, effects=(), effect_params=()):
     )
     if concrete:
         _check_admissible(result)
-    for effect, p in staged["measurement"]:
-        result = effect.apply(result, p)
     return result
 
 

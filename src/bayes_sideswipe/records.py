@@ -1,7 +1,7 @@
-"""Test records: crash tests as CSV files, one row per vehicle (schema 1.0).
+"""Test records: crash tests as CSV files, one row per vehicle (schema 1.1).
 
 The columns, their types, physical kinds, default units and allowed ranges are
-declared once, in the JSON Schema ``schemas/test_record-1.0.json`` (one row =
+declared once, in the JSON Schema ``schemas/test_record-1.1.json`` (one row =
 one JSON object, values in SI). ``docs/test-records.md`` documents it as a
 table.
 
@@ -50,7 +50,7 @@ from ._schema import load_versioned_schema
 from .errors import RecordError
 from .units import SI_UNITS, registry, to_si
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"
 """Version of the test-record schema implemented here."""
 
 _SCHEMA_FILE = f"test_record-{SCHEMA_VERSION}.json"
@@ -137,6 +137,7 @@ def validate_records(df, source="<records>"):
         records.append(_check_row(number, values, columns, spec, validator, problems))
     _check_unique(records, problems)
     _check_measurements(records, spec, problems)
+    _check_instruments(records, spec, problems)
     if problems:
         _raise(problems, source)
     out = _to_frame(records, spec)
@@ -364,6 +365,20 @@ def _check_measurements(records, spec, problems):
                 f"no complete set of post-impact measurements (has {', '.join(dict.fromkeys(have)) or 'none'}); "
                 f"expected all of {alternatives}",
             ))
+
+
+def _check_instruments(records, spec, problems):
+    """An instrument's columns come together (a load-cell impulse needs both components, its sigma and the mass)."""
+    for name, cols in spec["x-instrument-sets"].items():
+        primary = cols[0] if name != "measured_phi" else "sigma_phi"
+        for number, test_id, record in records:
+            if primary in record or (name != "measured_phi" and any(c in record for c in cols[:-1] if c != "mass")):
+                missing = [c for c in cols if c not in record]
+                if missing:
+                    problems.append(_Problem(
+                        "meaning", _where(number, test_id, ", ".join(missing)),
+                        f"instrument {name!r} is incomplete: missing {', '.join(missing)}; "
+                        f"expected all of ({', '.join(cols)})"))
 
 
 # --------------------------------------------------------------------------
