@@ -45,6 +45,7 @@ vehicles:
 
 collision:
   prior_group: barrier_sideswipe    # the paper classifies CF11002 as a sideswipe (mu/mu0 = 85.18 %)
+  priors: {version: 1}              # pinned: iihs-appendix2-v1, so new versions do not move the README numbers
   # bounds omitted: e [0, 1], mu_frac [5 %, 100 %], gamma [0, 90] deg (test frame).
   # The paper's Gamma for this test, 74.63 deg from the geometry (Eq. A5), is
   # inside; it is left for the prior and the evidence to find.

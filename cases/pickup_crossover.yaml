@@ -82,6 +82,7 @@ collision:
   # was a sideswipe. vehicle_any is the mixture of the vehicle-to-vehicle
   # sideswipe and non-sideswipe priors; the result reports P(sideswipe).
   prior_group: vehicle_any
+  priors: {version: 1}              # pinned: iihs-appendix2-v1, so new versions do not move the README numbers
   bounds:                         # the paper's Solver constraints, Figure 15
     e: [0, 0.5]                   # constraints #1, #2 (cell B8)
     mu_frac: ["5 %", "100 %"]     # constraints #3, #4 (cell B9, in % of mu0)

@@ -163,11 +163,11 @@ def build_parser():
     p = sub.add_parser("reproduce", help="reproduce IIHS test CF11002 (Table 2): measured vs predicted")
     p.set_defaults(func=_reproduce)
     add_reconstruct_arguments(sub.add_parser("reconstruct", help="posterior pre-impact speeds for a case file"))
-    from . import analysis, doe, hierarchical, video
+    from . import analysis, doe, prior_update, video
 
     p = sub.add_parser("priors", help="population priors: hierarchical fit through the PIM likelihood (docs/hierarchical.md)")
-    hierarchical.add_cli_arguments(p)
-    p.set_defaults(func=hierarchical.run_cli)
+    prior_update.add_cli_arguments(p)
+    p.set_defaults(func=prior_update.run_cli)
 
     analysis.add_cli_arguments(sub.add_parser(
         "analyze", help="outliers (3 sigma), ANOVA, sideswipe classification, Appendix 2 summary rows"))

@@ -6,7 +6,10 @@
   tests, one row per vehicle (``data/iihs_vehicle.csv``);
 * :func:`load_cf11002`: the full input set of the worked example, Tables 1
   and 2 (``data/cf11002_table2.yaml``);
-* :func:`database_hash`: sha256 of the shipped CSVs, for provenance.
+* :func:`database_hash`: sha256 of the shipped CSVs (and of the added tests,
+  if any), for provenance;
+* :func:`load_added_tests`, :func:`append_text`: the append-only file of tests
+  added by ``priors update`` (``priors/database/added_tests.csv``).
 
 The CSVs keep the paper's numbers as printed, in its units (ft, ft/s, deg,
 deg/s, %), with the unit in each header; they are read through
@@ -28,6 +31,7 @@ prints only ΔV and Ω, so its rows have no ``vx_post``/``vy_post``.
 
 import hashlib
 from importlib import resources
+from pathlib import Path
 
 from .records import read_test_records
 from .units import to_si
@@ -35,6 +39,8 @@ from .units import to_si
 BARRIER_CSV = "iihs_barrier.csv"
 VEHICLE_CSV = "iihs_vehicle.csv"
 CF11002_YAML = "cf11002_table2.yaml"
+ADDED_TESTS = Path("database") / "added_tests.csv"
+"""The append-only file of added tests, relative to a priors folder."""
 
 
 def _data(name):
@@ -110,9 +116,47 @@ def load_cf11002():
     }
 
 
-def database_hash():
-    """sha256 (hex) of the shipped CSVs' bytes, barrier then vehicle table."""
+def database_hash(added_bytes=b""):
+    """sha256 (hex) of the shipped CSVs' bytes, barrier then vehicle table, then ``added_bytes``.
+
+    ``added_bytes`` is the content of the added-tests file (empty: none, and the
+    hash is that of the shipped CSVs alone, as in the v1 and v2 prior files).
+    """
     digest = hashlib.sha256()
     for name in (BARRIER_CSV, VEHICLE_CSV):
         digest.update(_data(name).read_bytes())
+    digest.update(added_bytes)
     return digest.hexdigest()
+
+
+def added_tests_path(priors_dir):
+    """``priors_dir / database / added_tests.csv``."""
+    return Path(priors_dir) / ADDED_TESTS
+
+
+def load_added_tests(priors_dir):
+    """(records in SI, raw bytes) of the added-tests file; ``(None, b"")`` if there is none."""
+    path = added_tests_path(priors_dir)
+    if not path.is_file():
+        return None, b""
+    raw = path.read_bytes()
+    return read_test_records(path), raw
+
+
+def append_text(old_bytes, header, lines):
+    """The bytes of an append-only CSV after appending ``lines`` (str rows, no newline).
+
+    ``old_bytes`` empty: a new file, ``header`` first. Otherwise the old bytes are
+    kept verbatim as the prefix (append-only), and ``header`` must equal the
+    file's first line.
+    """
+    from .errors import RecordError
+
+    if not old_bytes:
+        return (header + "\n" + "".join(line + "\n" for line in lines)).encode("utf-8")
+    first = old_bytes.decode("utf-8").splitlines()[0]
+    if first != header:
+        raise RecordError(f"added-tests file: header {first!r} differs from the expected {header!r}")
+    if not old_bytes.endswith(b"\n"):
+        raise RecordError("added-tests file: does not end with a newline; refusing to append to a damaged file")
+    return old_bytes + "".join(line + "\n" for line in lines).encode("utf-8")

@@ -64,8 +64,13 @@ from ._io import write_text_atomic
 from .errors import RecordError
 
 GROUP_NAMES = ("sideswipe", "non_sideswipe")
-PRIOR_GROUPS = {"sideswipe": "barrier_sideswipe", "non_sideswipe": "barrier_non_sideswipe"}
+VEHICLE_GROUP_NAMES = ("vehicle_sideswipe", "vehicle_non_sideswipe")
+FIT_GROUPS = GROUP_NAMES + VEHICLE_GROUP_NAMES  # model group index = position here
+PRIOR_GROUPS = {"sideswipe": "barrier_sideswipe", "non_sideswipe": "barrier_non_sideswipe",
+                "vehicle_sideswipe": "vehicle_sideswipe", "vehicle_non_sideswipe": "vehicle_non_sideswipe"}
 SIGMA = (0.3, 0.3, math.radians(5.0))  # vx (m/s), vy (m/s), omega (rad/s)
+FITTED_SD = (0.03, 0.02)  # sd of a reported fitted e and mu_frac about the test's latent value (see docs)
+MEASURED_COLUMNS = ("v0", "d", "phi", "gamma", "vx_post", "vy_post", "omega_post")
 K_PRIOR = (1.4, 0.12, 1.0, 1.9)  # loc, scale, low, high (m)
 HIER_NAME = "iihs-hierarchical"
 # Hyperpriors: logit of the shared mean ~ N(loc, sd); tau ~ HalfNormal(sd); log concentration ~ N(loc, sd).
@@ -90,6 +95,8 @@ class Settings:
     robust: bool = True
     outlier_rule: str = "none"  # "none" or "3sigma"
     n_predictive: int = 20000
+    fitted_sd_e: float = FITTED_SD[0]  # used only by tests entering through fitted e, mu_frac
+    fitted_sd_mu_frac: float = FITTED_SD[1]
 
 
 def three_sigma_outliers(df):
@@ -113,21 +120,153 @@ def select_tests(df, outlier_rule="none"):
     return rows, excluded
 
 
-def model_data(rows):
-    """Plain float64 arrays the model takes."""
+def _where(source, index, row, column):
+    return f"{source}, data row {index + 1} (test_id {row['test_id']!r}), column {column!r}"
+
+
+def _finite(row, column):
+    value = row.get(column)
+    return value is not None and isinstance(value, (int, float)) and math.isfinite(value)
+
+
+def split_added_tests(records, source="<added tests>"):
+    """Sort added test records (SI, :func:`bayes_sideswipe.records.read_test_records`) by how they enter.
+
+    * a barrier row with ``d, phi, gamma`` and post-impact ``Vx, Vy, Omega``
+      (given, or filled from the reported ΔVx, ΔVy, Ω) enters through its
+      measurements, like the Appendix 2 Part 1 tests;
+    * otherwise a row with fitted ``e`` and ``mu_frac`` enters through those
+      values, each with sd :data:`FITTED_SD` about the test's latent value
+      (how every vehicle-to-vehicle row enters: one value per test, vehicles
+      a and b must agree);
+    * anything else is refused. ``group`` is required (the population).
+
+    Returns ``(measured, fitted)`` DataFrames (``fitted`` has ``fit_group``, the
+    index in :data:`FIT_GROUPS`). Every problem is collected; the error names
+    the file, the data row and the column.
+    """
+    import pandas as pd
+
+    problems, measured, fitted, seen = [], [], [], {}
+    for index, row in records.reset_index(drop=True).iterrows():
+        row = row.to_dict()
+        config, group = row.get("configuration"), row.get("group")
+        if group not in GROUP_NAMES:
+            problems.append(f"{_where(source, index, row, 'group')}: missing; expected 'sideswipe' or "
+                            "'non_sideswipe' (the population the test joins)")
+            continue
+        if config == "barrier":
+            if row["test_id"] in seen:
+                problems.append(f"{_where(source, index, row, 'test_id')}: barrier test also in data row "
+                                f"{seen[row['test_id']] + 1}; expected one row per barrier test")
+                continue
+            seen[row["test_id"]] = index
+            if all(_finite(row, c) for c in MEASURED_COLUMNS):
+                measured.append(row)
+                continue
+            if _finite(row, "e") and _finite(row, "mu_frac"):
+                fitted.append({**row, "fit_group": FIT_GROUPS.index(group)})
+                continue
+            missing = [c for c in MEASURED_COLUMNS if not _finite(row, c)]
+            problems.append(f"{_where(source, index, row, missing[0])}: missing {', '.join(missing)}; expected "
+                            "d, phi, gamma and post-impact Vx, Vy, Omega (or dvx/dvy_reported, omega) for the "
+                            "measurement likelihood, or fitted e and mu_frac")
+            continue
+        # vehicle-to-vehicle: fitted parameters, one value per test
+        missing = [c for c in ("e", "mu_frac") if not _finite(row, c)]
+        if missing:
+            problems.append(f"{_where(source, index, row, missing[0])}: missing; a vehicle-to-vehicle test "
+                            "enters through its fitted e and mu_frac (expected both)")
+            continue
+        if row["test_id"] in seen:
+            first = next((r for r in fitted if r["test_id"] == row["test_id"] and r["configuration"] == "vehicle"),
+                         None)
+            if first is None:
+                problems.append(f"{_where(source, index, row, 'test_id')}: also a barrier test in data row "
+                                f"{seen[row['test_id']] + 1}; expected one configuration per test")
+                continue
+            for column in ("e", "mu_frac", "group"):
+                if first[column] != row[column]:
+                    problems.append(f"{_where(source, index, row, column)}: {row[column]!r} differs from vehicle "
+                                    f"{first['vehicle_label']!r} ({first[column]!r}); a test has one value")
+            continue
+        seen[row["test_id"]] = index
+        fitted.append({**row, "fit_group": FIT_GROUPS.index("vehicle_" + group)})
+    if problems:
+        raise RecordError(f"{source}: {len(problems)} problem(s) in added tests:\n  - " + "\n  - ".join(problems))
+    columns = list(records.columns)
+    return (pd.DataFrame(measured, columns=columns).reset_index(drop=True),
+            pd.DataFrame(fitted, columns=columns + ["fit_group"]).reset_index(drop=True))
+
+
+def base_vehicle_tests():
+    """The 9 Appendix 2 Part 2 tests, one row per test, as fitted-parameter rows (``fit_group`` set)."""
+    from .database import load_vehicle_tests
+
+    rows = load_vehicle_tests().drop_duplicates("test_id", keep="first").reset_index(drop=True)
+    rows["fit_group"] = [FIT_GROUPS.index("vehicle_" + g) for g in rows["group"]]
+    return rows
+
+
+def prepare_tests(df=None, added=None, outlier_rule="none"):
+    """Tests of a fit: ``(rows, fitted, excluded, n_groups)``.
+
+    ``rows``: the Appendix 2 Part 1 barrier tests (:func:`select_tests`) plus
+    added barrier tests with measurements; ``fitted``: added tests known by
+    fitted e, mu_frac (None if there are none). If any added test is
+    vehicle-to-vehicle, the two vehicle groups join the model (4 groups) and
+    the 9 Part 2 tests enter through their printed e and mu/mu0; otherwise the
+    model has the two barrier groups (as v2) and the vehicle priors stay the
+    method-of-moments ones. The 3σ rule applies to the Part 1 tests only.
+    """
+    import pandas as pd
+
+    from .database import load_barrier_tests
+
+    if df is None:
+        df = load_barrier_tests()
+    rows, excluded = select_tests(df, outlier_rule)
+    if added is None or not len(added):
+        return rows, None, excluded, 2
+    measured, fitted = split_added_tests(added, "added tests")
+    if len(measured):
+        rows = pd.concat([rows, measured[rows.columns]], ignore_index=True)
+    n_groups = 4 if (fitted["fit_group"] >= 2).any() else 2
+    if n_groups == 4:
+        fitted = pd.concat([base_vehicle_tests()[fitted.columns], fitted], ignore_index=True)
+    return rows, (fitted if len(fitted) else None), excluded, n_groups
+
+
+def model_data(rows, fitted=None, *, n_groups=2, fitted_sd=FITTED_SD):
+    """Plain float64 arrays the model takes.
+
+    ``rows``: barrier tests entering through their measured ``Vx, Vy, Omega``.
+    ``fitted``: tests entering through reported fitted ``e, mu_frac`` only
+    (column ``fit_group``, the index in :data:`FIT_GROUPS`); None = none.
+    """
     import numpy as np
 
-    cols = ("v0", "d", "phi", "gamma", "vx_post", "vy_post", "omega_post")
-    arr = {c: np.asarray(rows[c], dtype=np.float64) for c in cols}
+    arr = {c: np.asarray(rows[c], dtype=np.float64) for c in MEASURED_COLUMNS}
     for c, v in arr.items():
         if not np.all(np.isfinite(v)):
             bad = list(rows["test_id"][~np.isfinite(v)])
             raise RecordError(f"barrier tests: column {c!r} missing or non-finite for {bad}")
-    return {
+    data = {
         "v0": arr["v0"], "d": arr["d"], "phi": arr["phi"], "gamma": arr["gamma"],
         "group": np.asarray([GROUP_NAMES.index(g) for g in rows["group"]], dtype=np.int32),
         "obs": np.stack([arr["vx_post"], arr["vy_post"], arr["omega_post"]], axis=-1),
     }
+    if n_groups != 2:
+        data["n_groups"] = int(n_groups)
+    if fitted is not None and len(fitted):
+        values = np.stack([np.asarray(fitted["e"], dtype=np.float64),
+                           np.asarray(fitted["mu_frac"], dtype=np.float64)], axis=-1)
+        if not np.all(np.isfinite(values)):
+            raise RecordError(f"fitted-parameter tests: e or mu_frac missing for {list(fitted['test_id'])}")
+        data["fit_group"] = np.asarray(fitted["fit_group"], dtype=np.int32)
+        data["fit_obs"] = values
+        data["fit_sd"] = np.asarray(fitted_sd, dtype=np.float64)
+    return data
 
 
 def post_velocity(v0, d, phi, gamma, e, mu_frac, k):
@@ -162,19 +301,26 @@ def model(data, robust=True):
 
     n = data["v0"].shape[0]
     g = data["group"]
-    per_test = {}
+    n_groups = data.get("n_groups", 2)
+    per_test, per_fitted = {}, {}
     for q, (loc0, shared_sd, tau_sd, conc_loc, conc_sd) in (("e", E_HYPER), ("mu", MU_HYPER)):
         shared = numpyro.sample(f"{q}_shared", dist.Normal(loc0, shared_sd))
         tau = numpyro.sample(f"{q}_tau", dist.HalfNormal(tau_sd))
-        zg = numpyro.sample(f"{q}_zg", dist.Normal(0.0, 1.0).expand([2]).to_event(1))
+        zg = numpyro.sample(f"{q}_zg", dist.Normal(0.0, 1.0).expand([n_groups]).to_event(1))
         mean = numpyro.deterministic(f"{q}_mean", jax.nn.sigmoid(shared + tau * zg))
-        log_conc = numpyro.sample(f"{q}_log_conc", dist.Normal(conc_loc, conc_sd).expand([2]).to_event(1))
+        log_conc = numpyro.sample(f"{q}_log_conc", dist.Normal(conc_loc, conc_sd).expand([n_groups]).to_event(1))
         conc = numpyro.deterministic(f"{q}_conc", jnp.exp(log_conc))
         w = numpyro.sample(f"{q}_w", dist.Beta(*W_PRIOR)) if robust else None
         with numpyro.plate("tests", n):
             x = numpyro.sample(f"{q}_test", dist.Uniform(0.0, 1.0))  # density via the factor below
             numpyro.factor(f"{q}_population", population_log_density(x, mean[g], conc[g], w))
         per_test[q] = x
+        if "fit_obs" in data:  # tests known only by their reported fitted e, mu_frac
+            gf = data["fit_group"]
+            with numpyro.plate("fitted_tests", gf.shape[0]):
+                xf = numpyro.sample(f"{q}_fitted", dist.Uniform(0.0, 1.0))
+                numpyro.factor(f"{q}_population_fitted", population_log_density(xf, mean[gf], conc[gf], w))
+            per_fitted[q] = xf
     e = numpyro.deterministic("e", per_test["e"])
     mu_frac = numpyro.deterministic("mu_frac", per_test["mu"])
     loc, sd, lo, hi = K_PRIOR
@@ -183,10 +329,18 @@ def model(data, robust=True):
     pred = jax.vmap(post_velocity)(data["v0"], data["d"], data["phi"], data["gamma"], e, mu_frac, k)
     with numpyro.plate("component", 3, dim=-1), numpyro.plate("tests", n, dim=-2):
         numpyro.sample("obs", dist.Normal(pred, jnp.asarray(SIGMA)), obs=data["obs"])
+    if "fit_obs" in data:
+        latent = jnp.stack([per_fitted["e"], per_fitted["mu"]], axis=-1)
+        with numpyro.plate("parameter", 2, dim=-1), numpyro.plate("fitted_tests", latent.shape[0], dim=-2):
+            numpyro.sample("fit_obs", dist.Normal(latent, data["fit_sd"]), obs=data["fit_obs"])
 
 
-def fit(df=None, settings=Settings(), *, progress=False):
-    """Run NUTS; returns a dict with samples (by chain), diagnostics, predictive draws and provenance."""
+def fit(df=None, settings=Settings(), *, added=None, progress=False):
+    """Run NUTS; returns a dict with samples (by chain), diagnostics, predictive draws and provenance.
+
+    ``df``: the Part 1 barrier tests (default: the shipped table); ``added``:
+    test records added by ``priors update`` (see :func:`prepare_tests`).
+    """
     import functools
 
     import jax
@@ -202,8 +356,8 @@ def fit(df=None, settings=Settings(), *, progress=False):
     enable_compilation_cache()
     if df is None:
         df = load_barrier_tests()
-    rows, excluded = select_tests(df, settings.outlier_rule)
-    data = model_data(rows)
+    rows, fitted, excluded, n_groups = prepare_tests(df, added, settings.outlier_rule)
+    data = model_data(rows, fitted, n_groups=n_groups, fitted_sd=(settings.fitted_sd_e, settings.fitted_sd_mu_frac))
     kernel = NUTS(functools.partial(model, robust=settings.robust), target_accept_prob=settings.target_accept,
                   dense_mass=settings.dense_mass)
     # Always the progress-bar loop (see inference.build_mcmc): the display must not change the draws.
@@ -213,14 +367,15 @@ def fit(df=None, settings=Settings(), *, progress=False):
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
     pop_sites = POPULATION_SITES + (ROBUST_SITES if settings.robust else ())
-    summ = summary({k: samples[k] for k in pop_sites + ("e", "mu_frac", "k")}, group_by_chain=True)
+    per_test_sites = ("e", "mu_frac", "k") + (("e_fitted", "mu_fitted") if fitted is not None else ())
+    summ = summary({k: samples[k] for k in pop_sites + per_test_sites}, group_by_chain=True)
     diagnostics = {
         "divergences": diverging,
         "population": {k: {"r_hat": _vec(summ[k]["r_hat"]), "ess": _vec(summ[k]["n_eff"])} for k in pop_sites},
         "max_r_hat": float(max(np.max(summ[k]["r_hat"]) for k in summ)),
         "min_ess": float(min(np.min(summ[k]["n_eff"]) for k in summ)),
     }
-    return {
+    result = {
         "settings": settings,
         "tests": [str(t) for t in rows["test_id"]],
         "groups": [str(g) for g in rows["group"]],
@@ -230,6 +385,24 @@ def fit(df=None, settings=Settings(), *, progress=False):
         "diagnostics": diagnostics,
         "predictive": predictive(samples, settings),
     }
+    if fitted is not None:
+        result["fitted"] = fitted
+        result["tests"] += [str(t) for t in fitted["test_id"]]
+        result["groups"] += [FIT_GROUPS[i] for i in fitted["fit_group"]]
+    return result
+
+
+def diagnostics_problems(diagnostics, *, max_r_hat=1.01, min_ess=400):
+    """What is wrong with a fit's diagnostics (empty list: reliable)."""
+    d = diagnostics
+    problems = []
+    if d["max_r_hat"] > max_r_hat:
+        problems.append(f"max R-hat {d['max_r_hat']:.4f} > {max_r_hat}")
+    if d["divergences"] > 0:
+        problems.append(f"{d['divergences']} divergent transitions")
+    if d["min_ess"] < min_ess:
+        problems.append(f"min ESS {d['min_ess']:.0f} < {min_ess}")
+    return problems
 
 
 def _vec(x):
@@ -253,7 +426,7 @@ def predictive(samples, settings):
     n_post = flat["e_mean"].shape[0]
     n = settings.n_predictive
     out = {}
-    for gi, name in enumerate(GROUP_NAMES):
+    for gi, name in enumerate(FIT_GROUPS[:flat["e_mean"].shape[-1]]):
         idx = rng.integers(0, n_post, n)
         draw = {}
         for q, key in (("e", "e"), ("mu", "mu_frac")):
@@ -278,19 +451,107 @@ def per_test_summary(result):
 
 
 # --------------------------------------------------------------------------
+# influence of each test (leave its population factor out, PSIS)
+
+
+def _population_log_density_np(x, mean, conc, w):
+    """NumPy twin of :func:`population_log_density` (draws along axis 0)."""
+    import numpy as np
+    from scipy import stats
+
+    beta = stats.beta.logpdf(x, mean * conc, (1.0 - mean) * conc)
+    return beta if w is None else np.logaddexp(np.log1p(-w) + beta, np.log(w))
+
+
+def influence(result, *, top=10):
+    """Which tests moved each group's prior most: ``{prior group: [{test, e_mean_shift, ...}]}``.
+
+    Removing test *i*'s population factor ``p(e_i | θ) p(mu_i | θ)`` from the
+    joint posterior leaves its latent values tied to its own measurements only,
+    so the population posterior becomes the one without test *i*. Importance
+    weights ``1 / p(e_i, mu_i | θ)`` per draw, Pareto-smoothed (PSIS, Vehtari
+    et al. 2024; ``arviz_stats``), give that leave-one-test-out posterior;
+    ``e_mean_shift`` = (mean of the group's predictive e with all tests) -
+    (without test *i*), i.e. how far test *i* moved it (mean of a new test's e
+    is the posterior mean of the group mean ``m_e``); likewise ``mu_frac``.
+    ``pareto_k`` > 0.7 marks a shift the weights cannot estimate reliably.
+    Sorted by the larger of the two shifts in units of the predictive sd;
+    the ``top`` first per group.
+    """
+    import numpy as np
+    from arviz_stats.base.array import array_stats
+
+    from .priors import _r
+
+    s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in result["samples"].items()}
+    robust = "e_w" in s
+    latent = [("e_test", "mu_test", result["rows"]["test_id"], [GROUP_NAMES.index(g) for g in result["rows"]["group"]])]
+    if result.get("fitted") is not None:
+        latent.append(("e_fitted", "mu_fitted", result["fitted"]["test_id"], list(result["fitted"]["fit_group"])))
+    out = {}
+    for e_site, mu_site, ids, groups in latent:
+        for j, (test, g) in enumerate(zip(ids, groups)):
+            log_p = (_population_log_density_np(s[e_site][:, j], s["e_mean"][:, g], s["e_conc"][:, g],
+                                                s["e_w"] if robust else None)
+                     + _population_log_density_np(s[mu_site][:, j], s["mu_mean"][:, g], s["mu_conc"][:, g],
+                                                  s["mu_w"] if robust else None))
+            log_w, k_hat = array_stats.psislw(-log_p, r_eff=1.0)
+            w = np.exp(log_w - np.max(log_w))
+            w /= w.sum()
+            row = {"test": str(test), "g": g}
+            for q, key in (("e", "e_mean_shift"), ("mu", "mu_frac_mean_shift")):
+                m = s[f"{q}_mean"][:, g]
+                row[key] = float(np.mean(m) - np.sum(w * m))
+            row["pareto_k"] = float(k_hat)
+            out.setdefault(PRIOR_GROUPS[FIT_GROUPS[g]], []).append(row)
+    for group, rows in out.items():
+        name = FIT_GROUPS[rows[0]["g"]]
+        sd = {q: float(np.std(result["predictive"][name][q])) for q in ("e", "mu_frac")}
+        rows.sort(key=lambda r: -max(abs(r["e_mean_shift"]) / sd["e"], abs(r["mu_frac_mean_shift"]) / sd["mu_frac"]))
+        out[group] = [{"test": r["test"], "e_mean_shift": _r(r["e_mean_shift"]),
+                       "mu_frac_mean_shift": _r(r["mu_frac_mean_shift"]), "pareto_k": _r(r["pareto_k"])}
+                      for r in rows[:top]]
+    return out
+
+
+# --------------------------------------------------------------------------
 # prior file
 
 
 def _beta_from_draws(draws, printed):
-    """Beta by the moments of the predictive draws; min/max are the group's printed test values."""
+    """Beta by the moments of the predictive draws; min/max: the range of the group's test values.
+
+    The range is widened to contain the predictive mean where partial pooling
+    moves the mean outside it (a group of very few tests, e.g. 3 vehicle
+    non-sideswipe tests at mu/mu0 0.966-1 pulled toward the shared mean).
+    """
     import numpy as np
 
     from .priors import _r
 
     m, v = float(np.mean(draws)), float(np.var(draws))
     common = m * (1 - m) / v - 1
+    lo, hi = min(float(np.min(printed)), _r(m)), max(float(np.max(printed)), _r(m))
     return {"distribution": "beta", "a": _r(m * common), "b": _r((1 - m) * common), "mean": _r(m),
-            "sd": _r(math.sqrt(v)), "min": _r(float(np.min(printed))), "max": _r(float(np.max(printed)))}
+            "sd": _r(math.sqrt(v)), "min": _r(lo), "max": _r(hi)}
+
+
+def _group_values(result, name, q):
+    """Per-test values of ``q`` in group ``name``: printed where given, else the test's posterior mean."""
+    import numpy as np
+
+    column = {"e": "e", "mu_frac": "mu_frac"}[q]
+    values = []
+    rows = result["rows"]
+    post = result["samples"]["e" if q == "e" else "mu_frac"].mean(axis=(0, 1))
+    for j, (printed, g) in enumerate(zip(rows[column], rows["group"])):
+        if g == name:
+            values.append(printed if np.isfinite(printed) else post[j])
+    fitted = result.get("fitted")
+    if fitted is not None:
+        idx = FIT_GROUPS.index(name)
+        values += [float(v) for v, g in zip(fitted[column], fitted["fit_group"]) if g == idx]
+    return np.asarray(values, dtype=float)
 
 
 def fit_method_text(settings):
@@ -309,8 +570,17 @@ def fit_method_text(settings):
     )
 
 
-def prior_document(result, *, version=2, created="2026-12-13", package_version=None, database_sha256=None):
-    """A prior-file mapping (the layout of :mod:`bayes_sideswipe.priors`, validated by it)."""
+def prior_document(result, *, version=2, created="2026-12-13", package_version=None, database_sha256=None,
+                   extras=None):
+    """A prior-file mapping (the layout of :mod:`bayes_sideswipe.priors`, validated by it).
+
+    ``extras`` (written by ``priors update``): optional provenance keys
+    ``previous_version``, ``added_tests``, ``settings``, ``diagnostics``, and
+    ``influence`` ({prior group: rows of :func:`influence`}) stored per group.
+    Without extras, the document is exactly the v2 layout.
+    """
+    import numpy as np
+
     from . import priors as P
     from .database import database_hash, load_barrier_tests, load_vehicle_tests
 
@@ -318,41 +588,68 @@ def prior_document(result, *, version=2, created="2026-12-13", package_version=N
         from . import __version__ as package_version
     if database_sha256 is None:
         database_sha256 = database_hash()
+    extras = dict(extras or {})
+    influence_rows = extras.pop("influence", {})
     settings = result["settings"]
     base = P.fit_group_priors(load_barrier_tests(), load_vehicle_tests(), exclude_outliers=True)
-    rows = result["rows"]
+    rows, fitted = result["rows"], result.get("fitted")
+    n_groups = result["samples"]["e_mean"].shape[-1]
     groups = {}
-    for name in GROUP_NAMES:
-        sel = rows[rows["group"] == name]
+    for gi, name in enumerate(FIT_GROUPS[:n_groups]):
+        sel = rows[rows["group"] == name] if name in GROUP_NAMES else rows.iloc[:0]
+        fsel = fitted[fitted["fit_group"] == gi] if fitted is not None else None
+        tests = [str(t) for t in sel["test_id"]] + ([str(t) for t in fsel["test_id"]] if fsel is not None else [])
+        gamma = np.concatenate([np.asarray(sel["gamma"], dtype=float),
+                                np.asarray(fsel["gamma"], dtype=float) if fsel is not None else []])
         draws = result["predictive"][name]
-        groups[PRIOR_GROUPS[name]] = {
-            "n": int(len(sel)),
-            "tests": [str(t) for t in sel["test_id"]],
-            "e": _beta_from_draws(draws["e"], sel["e"]),
-            "mu_frac": _beta_from_draws(draws["mu_frac"], sel["mu_frac"]),
-            "gamma": P._normal_deg(sel["gamma"], f"{name}.gamma"),
+        group = {
+            "n": len(tests),
+            "tests": tests,
+            "e": _beta_from_draws(draws["e"], _group_values(result, name, "e")),
+            "mu_frac": _beta_from_draws(draws["mu_frac"], _group_values(result, name, "mu_frac")),
+            "gamma": P._normal_deg(gamma[np.isfinite(gamma)], f"{PRIOR_GROUPS[name]}.gamma"),
         }
-    for name in ("vehicle_sideswipe", "vehicle_non_sideswipe"):
-        groups[name] = base["groups"][name]
+        if "warning" in base["groups"][PRIOR_GROUPS[name]]:
+            group["warning"] = base["groups"][PRIOR_GROUPS[name]]["warning"]
+        groups[PRIOR_GROUPS[name]] = group
+    for name in P.GROUPS:
+        groups.setdefault(name, base["groups"][name])
+        if name in influence_rows:
+            groups[name]["influence"] = influence_rows[name]
     excluded = list(result["excluded"])
     rule = (P.OUTLIER_RULE if excluded else
             ("none: all barrier tests kept; the robust population's Uniform contamination absorbs outliers (CF11006)"
              if settings.robust else P.NO_OUTLIER_RULE))
+    method = fit_method_text(settings)
+    if fitted is not None:
+        method += (f"; tests known only by fitted e, mu_frac enter through Normal(latent, sd {settings.fitted_sd_e}, "
+                   f"{settings.fitted_sd_mu_frac}) on those values")
+        if n_groups == 4:
+            method += ("; vehicle groups: in the hierarchical model (Part 2 tests and added vehicle tests through "
+                       "their fitted e, mu_frac)")
     document = {
         "prior_version": int(version), "name": f"{HIER_NAME}-v{version}", "created": str(created),
         "package_version": str(package_version), "database_sha256": str(database_sha256), "source": P.SOURCE,
-        "fit_method": fit_method_text(settings), "gamma_frame": P.GAMMA_FRAME, "outlier_rule": rule,
-        "excluded_tests": excluded, "groups": {g: groups[g] for g in P.GROUPS},
+        "fit_method": method, "gamma_frame": P.GAMMA_FRAME, "outlier_rule": rule,
+        "excluded_tests": excluded, **extras, "groups": {g: groups[g] for g in P.GROUPS},
     }
     P._validate(document, "<hierarchical prior document>")
     return document
+
+
+def _settings_record(result):
+    """Settings as written: the fitted-parameter sds only where some test entered through them (v2 has none)."""
+    record = asdict(result["settings"])
+    if result.get("fitted") is None:
+        record.pop("fitted_sd_e")
+        record.pop("fitted_sd_mu_frac")
+    return record
 
 
 def _header(document, result):
     import numpy as np
 
     d = result["diagnostics"]
-    s = result["settings"]
     lines = [
         f"{document['name']}: hierarchical (partially pooled) priors for e, mu/mu0 and Gamma",
         "",
@@ -360,31 +657,50 @@ def _header(document, result):
         "  Appendix 2 Part 1 barrier tests (bayes_sideswipe.hierarchical; docs/hierarchical.md);",
         "  each test's e, mu_frac and radius of gyration are latent, informed by its measured",
         "  Vx, Vy, Omega through PIM. Vehicle groups: copied from the v1 method-of-moments fit.",
-        f"Settings: {json.dumps(asdict(s), sort_keys=True)}",
+        f"Settings: {json.dumps(_settings_record(result), sort_keys=True)}",
         f"Diagnostics: max R-hat {d['max_r_hat']:.4f}, min ESS {d['min_ess']:.0f}, "
         f"divergences {d['divergences']}",
         f"Database sha256: {document['database_sha256']}",
         f"Tests ({len(result['tests'])}): {', '.join(result['tests'])}",
         "Posterior-predictive central 95% for a new test:",
     ]
-    for name in GROUP_NAMES:
+    if "added_tests" in document:
+        lines[4:6] = [
+            "  each test's e, mu_frac and radius of gyration are latent, informed by its measured",
+            "  Vx, Vy, Omega through PIM (or by its reported fitted e, mu_frac; see fit_method).",
+            f"Update of v{document.get('previous_version')}: {len(document['added_tests'])} tests added to the database "
+            "(priors/database/added_tests.csv):",
+            "  " + ", ".join(document["added_tests"]),
+        ]
+    for name in FIT_GROUPS[:result["samples"]["e_mean"].shape[-1]]:
         for q in ("e", "mu_frac"):
             lo, hi = np.quantile(result["predictive"][name][q], [0.025, 0.975])
             lines.append(f"  {PRIOR_GROUPS[name]}.{q}: [{lo:.3f}, {hi:.3f}]")
-    lines += ["", "Regenerate: python -m bayes_sideswipe.hierarchical fit --output FILE (never edit by hand)."]
+    regenerate = ("bayes-sideswipe priors update --tests NEW.csv (writes the next version; never edit by hand)."
+                  if "added_tests" in document else
+                  "python -m bayes_sideswipe.hierarchical fit --output FILE (never edit by hand).")
+    lines += ["", f"Regenerate: {regenerate}"]
     return "".join(f"# {line}".rstrip() + "\n" for line in lines) + "\n"
 
 
-def write_prior_file(result, path, **kwargs):
-    """Write the hierarchical prior file atomically (temporary file, then :func:`os.replace`)."""
+def prior_file_text(result, **kwargs):
+    """(text, document) of the hierarchical prior file (see :func:`prior_document` for ``kwargs``)."""
     import yaml
 
     from . import priors as P
 
-    path = Path(path)
     document = prior_document(result, **kwargs)
     text = _header(document, result) + yaml.dump(document, Dumper=P._Dumper, sort_keys=False, allow_unicode=False,
                                                  width=100)
+    return text, document
+
+
+def write_prior_file(result, path, **kwargs):
+    """Write the hierarchical prior file atomically (temporary file, then :func:`os.replace`)."""
+    from . import priors as P
+
+    path = Path(path)
+    text, _ = prior_file_text(result, **kwargs)
     write_text_atomic(path, text)
     P.load_priors(path)  # round trip through the shared validator
     return path
@@ -404,8 +720,14 @@ def draws_digest(result):
 
 
 def add_cli_arguments(parser):
-    """Add ``fit`` to an ``argparse`` parser for a ``priors`` subcommand."""
+    """Add ``fit`` to an ``argparse`` parser (``update``, ``show``, ``diff``: :mod:`bayes_sideswipe.prior_update`)."""
     sub = parser.add_subparsers(dest="priors_command", required=True)
+    add_fit_parser(sub)
+    return parser
+
+
+def add_fit_parser(sub):
+    """The ``fit`` subparser on an ``add_subparsers`` object."""
     f = sub.add_parser("fit", help="hierarchical fit of the barrier-test priors (NUTS)")
     f.add_argument("--output", required=True, help="prior file to write (atomically)")
     f.add_argument("--version", type=int, default=2, help="prior_version written into the file (default 2)")
@@ -418,7 +740,7 @@ def add_cli_arguments(parser):
     f.add_argument("--outlier-rule", choices=("none", "3sigma"), default="none")
     f.add_argument("--no-robust", action="store_true", help="plain Beta population (no contamination component)")
     f.add_argument("--overwrite", action="store_true", help="replace an existing output file")
-    return parser
+    return f
 
 
 def run_cli(args):

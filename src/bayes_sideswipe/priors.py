@@ -81,7 +81,11 @@ GROUPS = ("barrier_sideswipe", "barrier_non_sideswipe", "vehicle_sideswipe", "ve
 """The four groups, in the order they are written."""
 
 PRIOR_NAME = "iihs-appendix2"
-"""Stem of the shipped prior files: ``iihs-appendix2-v{N}.yaml``."""
+"""Stem of the method-of-moments prior files: ``iihs-appendix2-v{N}.yaml``."""
+
+PRIOR_FAMILIES = (PRIOR_NAME, "iihs-hierarchical")
+"""Stems of all prior files. One version sequence runs across them: v1 is
+``iihs-appendix2-v1``, v2 ``iihs-hierarchical-v2``, an update writes v3..."""
 
 DEFAULT_CREATED = "2026-12-13"
 """Fixed ``created`` date of v1, so that regeneration is byte-identical."""
@@ -123,7 +127,7 @@ VEHICLE_NON_SIDESWIPE_WARNING = (
     "not a population. Use only with a sensitivity check."
 )
 
-_FILE_RE = re.compile(rf"^{re.escape(PRIOR_NAME)}-v(?P<version>[1-9][0-9]*)\.yaml$")
+_FILE_RE = re.compile(rf"^(?P<family>{'|'.join(map(re.escape, PRIOR_FAMILIES))})-v(?P<version>[1-9][0-9]*)\.yaml$")
 _SIG_DIGITS = 10  # rounding of stored floats: removes unit-conversion noise (0.959 not 0.9590000000000001)
 
 _TOP_KEYS = {
@@ -140,7 +144,15 @@ _TOP_KEYS = {
     "groups": dict,
 }
 _GROUP_KEYS = {"n", "tests", "e", "mu_frac", "gamma"}
-_GROUP_OPTIONAL = {"warning"}
+_GROUP_OPTIONAL = {"warning", "influence"}
+# Optional provenance written by ``priors update`` (bayes_sideswipe.prior_update); v1 and v2 have none.
+_TOP_OPTIONAL = {
+    "previous_version": int,
+    "added_tests": list,
+    "settings": dict,
+    "diagnostics": dict,
+}
+_INFLUENCE_KEYS = ("test", "e_mean_shift", "mu_frac_mean_shift", "pareto_k")
 _BETA_KEYS = ("a", "b", "mean", "sd", "min", "max")
 _NORMAL_KEYS = ("mean_deg", "sd_deg", "min_deg", "max_deg")
 
@@ -396,55 +408,77 @@ def _package_dir():
     return resources.files("bayes_sideswipe").joinpath(*PACKAGE_PRIORS)
 
 
-def _versions_in(folder):
+def versions_in(folder):
+    """{version: file} of the prior files (every family) in ``folder``; one version, one file."""
+    folder = Path(folder) if isinstance(folder, str) else folder
     try:
-        names = [entry.name for entry in folder.iterdir()]
+        names = sorted(entry.name for entry in folder.iterdir())
     except (FileNotFoundError, NotADirectoryError):
         return {}
     found = {}
     for name in names:
         match = _FILE_RE.match(name)
         if match:
-            found[int(match["version"])] = folder.joinpath(name)
+            version = int(match["version"])
+            if version in found:
+                raise RecordError(f"{folder}: two prior files claim version {version}: {found[version].name} and "
+                                  f"{name}; versions run in one sequence across {', '.join(PRIOR_FAMILIES)}")
+            found[version] = folder.joinpath(name)
     return found
 
 
-def _shipped():
-    """{version: file} from the repo's priors/ if it has any, else from the package copy."""
+def _shipped(priors_dir=None):
+    """{version: file} from ``priors_dir``, else the repo's priors/ if it has any, else the package copy."""
+    if priors_dir is not None:
+        return versions_in(Path(priors_dir))
     # parents[2] is the repository only for a checkout / editable install; for a
     # wheel it is lib/pythonX.Y, so ask for the repo's pyproject.toml as well.
     in_repo = REPO_PRIORS_DIR.parent.joinpath("pyproject.toml").is_file()
-    return (_versions_in(REPO_PRIORS_DIR) if in_repo else {}) or _versions_in(_package_dir())
+    return (versions_in(REPO_PRIORS_DIR) if in_repo else {}) or versions_in(_package_dir())
 
 
-def available_versions():
-    """Sorted prior versions shipped (repo ``priors/``, else the package copy)."""
-    return sorted(_shipped())
+def available_versions(priors_dir=None):
+    """Sorted prior versions shipped (``priors_dir``, else repo ``priors/``, else the package copy)."""
+    return sorted(_shipped(priors_dir))
 
 
-def load_priors(path=None, version=None):
+def version_path(version, priors_dir=None):
+    """The file of prior ``version``; an unknown version is an error listing the available ones."""
+    shipped = _shipped(priors_dir)
+    where = priors_dir or f"{REPO_PRIORS_DIR} or the package's data/priors/"
+    if not shipped:
+        raise RecordError(f"no prior files found in {where}")
+    if version not in shipped:
+        listed = ", ".join(f"v{v} ({p.name})" for v, p in sorted(shipped.items()))
+        raise RecordError(f"prior version {version!r} is not shipped in {where}; available: {listed}")
+    return shipped[version]
+
+
+def load_priors(path=None, version=None, *, priors_dir=None):
     """Read and validate a prior file; returns its mapping (see :func:`write_prior_file`).
 
     - ``path`` given: that file (if ``version`` is given too, the file's
       ``prior_version`` must equal it).
-    - else ``version`` given: ``iihs-appendix2-v{version}.yaml`` as shipped.
-    - else: the latest shipped version.
+    - else ``version`` given: the file of that version, of either family
+      (``iihs-appendix2-v{N}.yaml`` or ``iihs-hierarchical-v{N}.yaml``; one
+      version sequence across both).
+    - else: the latest version. Adding a version therefore changes what an
+      unpinned case uses; the shipped cases pin theirs (``collision.priors.version``).
 
-    "Shipped" means the repository's ``priors/`` folder (source checkout or
-    editable install, found as ``Path(__file__).parents[2] / "priors"``) or,
-    if it is absent, the identical copy in ``bayes_sideswipe/data/priors/``.
-    Errors are :class:`~bayes_sideswipe.errors.RecordError` naming the file
-    and the key path.
+    "Shipped" means ``priors_dir`` if given, else the repository's ``priors/``
+    folder (source checkout or editable install, found as
+    ``Path(__file__).parents[2] / "priors"``) or, if it is absent, the
+    identical copy in ``bayes_sideswipe/data/priors/``. Errors are
+    :class:`~bayes_sideswipe.errors.RecordError` naming the file and the key path.
     """
     if path is None:
-        shipped = _shipped()
-        if not shipped:
-            raise RecordError(f"no prior files found in {REPO_PRIORS_DIR} or in the package's data/priors/")
         if version is None:
+            shipped = _shipped(priors_dir)
+            if not shipped:
+                raise RecordError(f"no prior files found in {priors_dir or REPO_PRIORS_DIR} "
+                                  "or in the package's data/priors/")
             version = max(shipped)
-        if version not in shipped:
-            raise RecordError(f"prior version {version!r} is not shipped; available: {sorted(shipped)}")
-        source = shipped[version]
+        source = version_path(version, priors_dir)
     else:
         source = Path(path)
     label = str(source)
@@ -471,8 +505,16 @@ def _validate(document, label):
 
     if not isinstance(document, dict):
         raise RecordError(f"{label}: expected a YAML mapping at the top level")
-    for key in sorted(set(document) - set(_TOP_KEYS)):
-        bad(key, f"no such key (known: {', '.join(_TOP_KEYS)})")
+    for key in sorted(set(document) - set(_TOP_KEYS) - set(_TOP_OPTIONAL)):
+        bad(key, f"no such key (known: {', '.join([*_TOP_KEYS, *_TOP_OPTIONAL])})")
+    for key, kind in _TOP_OPTIONAL.items():
+        if key in document and (not isinstance(document[key], kind) or isinstance(document[key], bool)):
+            bad(key, f"a {kind.__name__}, got {type(document[key]).__name__}")
+    if isinstance(document.get("previous_version"), int) and isinstance(document.get("prior_version"), int) \
+            and not 1 <= document["previous_version"] < document["prior_version"]:
+        bad("previous_version", f"an integer in [1, prior_version), got {document['previous_version']}")
+    if isinstance(document.get("added_tests"), list) and not all(isinstance(t, str) for t in document["added_tests"]):
+        bad("added_tests", "a list of test IDs")
     for key, kind in _TOP_KEYS.items():
         if key not in document:
             bad(key, f"required key, missing ({kind.__name__})")
@@ -513,11 +555,29 @@ def _validate_group(group, where, bad):
             bad(f"{where}.tests", f"{n} test IDs (= n), got {len(tests)}")
     if "warning" in group and not isinstance(group["warning"], str):
         bad(f"{where}.warning", "a string")
+    if "influence" in group:
+        _validate_influence(group["influence"], f"{where}.influence", tests if isinstance(tests, list) else None, bad)
     for quantity in ("e", "mu_frac"):
         if quantity in group:
             _validate_dist(group[quantity], f"{where}.{quantity}", "beta", _BETA_KEYS, ("a", "b", "sd"), bad)
     if "gamma" in group:
         _validate_dist(group["gamma"], f"{where}.gamma", "normal", _NORMAL_KEYS, ("sd_deg",), bad)
+
+
+def _validate_influence(rows, where, tests, bad):
+    """Per-test influence: a list of {test, e_mean_shift, mu_frac_mean_shift, pareto_k}, tests of the group."""
+    if not isinstance(rows, list):
+        return bad(where, "a list of {" + ", ".join(_INFLUENCE_KEYS) + "}")
+    for i, row in enumerate(rows):
+        at = f"{where}[{i}]"
+        if not isinstance(row, dict) or set(row) != set(_INFLUENCE_KEYS):
+            bad(at, "a mapping with exactly the keys " + ", ".join(_INFLUENCE_KEYS))
+            continue
+        if not isinstance(row["test"], str) or (tests is not None and row["test"] not in tests):
+            bad(f"{at}.test", f"a test ID of the group, got {row['test']!r}")
+        for key in _INFLUENCE_KEYS[1:]:
+            if not _is_number(row[key]):
+                bad(f"{at}.{key}", f"a finite number, got {row[key]!r}")
 
 
 def _validate_dist(dist, where, family, keys, positive, bad):
