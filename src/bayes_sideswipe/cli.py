@@ -163,7 +163,7 @@ def build_parser():
     p = sub.add_parser("reproduce", help="reproduce IIHS test CF11002 (Table 2): measured vs predicted")
     p.set_defaults(func=_reproduce)
     add_reconstruct_arguments(sub.add_parser("reconstruct", help="posterior pre-impact speeds for a case file"))
-    from . import analysis, doe, prior_update, video
+    from . import analysis, check_report, doe, prior_update, synthetic, video
 
     p = sub.add_parser("priors", help="population priors: hierarchical fit through the PIM likelihood (docs/hierarchical.md)")
     prior_update.add_cli_arguments(p)
@@ -171,6 +171,11 @@ def build_parser():
 
     analysis.add_cli_arguments(sub.add_parser(
         "analyze", help="outliers (3 sigma), ANOVA, sideswipe classification, Appendix 2 summary rows"))
+
+    check_report.add_cli_arguments(sub.add_parser(
+        "check", help="model criticism on crash tests: where PIM fails, which effect is missing, what to measure"))
+    synthetic.add_cli_arguments(sub.add_parser(
+        "synthetic", help="a synthetic barrier-test database, optionally with a hidden effect (for check)"))
 
     video.main_args(sub.add_parser("video", help="post-impact Vx, Vy, Omega from a tracked overhead video (Figs. 5-8)"))
 

@@ -1,0 +1,65 @@
+"""Detection power of ``bayes-sideswipe check`` against the size of a hidden effect.
+
+For each built-in effect (and the user example effect) and each size, over
+several seeds: a synthetic database of 40 fully instrumented barrier tests
+with the effect hidden in its truth; the check with all candidates. Prints,
+per (effect, size): how often the base model is flagged, the effect ranks
+first, its confirming fit is kept (ELPD-LOO > 2 SE), the conclusion names it,
+and the 90 % interval of its fitted size covers the truth; and the mean RMSE
+before -> after. Size 0 is the control.
+
+    python bench/hidden_effect_sweep.py                     # all effects, 3 sizes, 5 seeds (~20 min)
+    python bench/hidden_effect_sweep.py --effects tire_impulse --sizes 1.0 --seeds 10
+"""
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bayes_sideswipe import check as C
+from bayes_sideswipe import effects as E
+from bayes_sideswipe import synthetic
+
+USER = str(Path(__file__).resolve().parents[1] / "examples" / "effects" / "gyro_bias.py")
+# Moderate sizes (the hidden-effect tests use these) and each effect's parameters at size 1.
+MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
+            "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--effects", default="tire_impulse,contact_moment,marker_offset,gyro_bias")
+    ap.add_argument("--sizes", default="0.25,0.5,1.0", help="multiples of the moderate size")
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--level", default="full")
+    args = ap.parse_args(argv)
+    candidates = E.load_effects(["tire_impulse", "contact_moment", "marker_offset", USER])
+    by = {c.name: c for c in candidates}
+    print(f"{'effect':<16}{'size':>6}{'flagged':>9}{'first':>7}{'kept':>6}{'named':>7}{'cover90':>9}"
+          f"{'RMSE before->after':>22}{'s/run':>7}")
+    for name in args.effects.split(","):
+        for size in map(float, args.sizes.split(",")):
+            stats = []
+            t0 = time.time()
+            for seed in range(args.seeds):
+                truth_params = {k: v * size for k, v in MODERATE[name].items()}
+                records, truth = synthetic.generate(40, effects=(by[name],), effect_params=(truth_params,),
+                                                    level=args.level, seed=100 + seed)
+                rep = C.run_check(records, candidates, C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1))
+                step = rep["steps"][0]
+                kept = step["accepted"] and step["effect"] == name
+                cover = kept and all(lo <= truth_params[k.split(".")[1]] <= hi
+                                     for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
+                stats.append((rep["base"]["fails"], step["ranking"][0]["effect"] == name, kept,
+                              rep["conclusion"]["named"] == name, cover, step["rmse_before"], step["rmse_after"]))
+            a = np.asarray(stats, dtype=float)
+            print(f"{name:<16}{size:>6.2f}{a[:, 0].mean():>9.2f}{a[:, 1].mean():>7.2f}{a[:, 2].mean():>6.2f}"
+                  f"{a[:, 3].mean():>7.2f}{a[:, 4].sum() / max(a[:, 2].sum(), 1):>9.2f}"
+                  f"{a[:, 5].mean():>13.2f} -> {a[:, 6].mean():.2f}{(time.time() - t0) / args.seeds:>7.1f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,582 @@
+"""Model criticism on crash tests: where PIM fails, which effect is missing, what to measure.
+
+The test-level model (one set of latent parameters per barrier test, drawn
+from the group priors of :mod:`bayes_sideswipe.priors`; effect parameters
+shared by all tests) is fitted with NUTS to whatever each record carries
+(:mod:`bayes_sideswipe.instruments`). Then, for each test and channel:
+measured value, posterior-predictive interval, standardised residual,
+posterior-predictive p-value and LOO-PIT (PSIS, leaving one *test* out).
+
+Which effect is missing (:func:`score_tests`): for each candidate effect, a
+score (Lagrange-multiplier) test by autodiff at the effect's null value, with
+the per-test parameters profiled out by Gauss-Newton projection (Rao 1948;
+Breusch & Pagan 1980): the statistic is ``U' I_eff^-1 U ~ chi2(q)`` and is also
+the residual sum of squares one Gauss-Newton step with the effect would
+remove. Confirming fit: the effect added, ELPD-LOO compared with its standard
+error (Vehtari, Gelman & Gabry 2017).
+
+Identifiability (:func:`identifiability`): each candidate's *efficient*
+sensitivity (its Jacobian with the part the tests' own parameters can mimic
+projected out) is its residual signature; two candidates whose signatures
+have canonical correlation above :data:`SIMILAR` cannot be told apart, and
+a candidate with almost no efficient sensitivity cannot be detected. The same
+computation with an instrument added says which measurement would separate
+them. See ``docs/criticism.md``.
+"""
+
+import functools
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import instruments as I
+from .errors import InputError
+
+SIMILAR = 0.8  # canonical correlation above which two signatures cannot be told apart
+DECISIVE = 10.0  # LM-statistic gap (about a log likelihood ratio of 5) for the top candidate to be named alone
+NCP_DETECT = 17.1  # noncentrality giving 80 % power at alpha = 0.001 (chi2, 1 df): (3.29 + 0.84)^2
+FLAG_P = 0.01  # a (test, channel) is flagged when its two-sided LOO-PIT p-value is below this
+FAIL_P = 0.001  # the model fails when the flagged count is this improbable under the nominal rate
+PHI_MEASURED_PRIOR_SD = math.radians(10.0)  # prior sd of phi around a measured value (the measurement decides)
+K_PRIOR = (1.45, 0.12, 1.0, 1.9)  # radius of gyration (m) when a record has no inertia
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Sampler and model settings of a check."""
+
+    seed: int = 0
+    chains: int = 4
+    warmup: int = 500
+    draws: int = 500
+    target_accept: float = 0.9
+    phi_prior_sd: float = 0.0  # rad; sd of phi around a record's non-measured phi (0: fixed, the paper's fitted phi)
+    priors_version: int = 1
+    max_effects: int = 2  # forward selection steps
+    alpha: float = 0.01  # score-test level for a candidate to be tried
+
+
+# --------------------------------------------------------------------------
+# data
+
+
+def prepare(records, settings=Settings(), *, source="<tests>"):
+    """Arrays for the model: physics inputs, channels, group prior parameters, phi prior."""
+    from .priors import group_density_params, load_priors
+
+    arrays = I.records_to_arrays(records, source=source)
+    priors = load_priors(version=settings.priors_version)
+    ab = {g: group_density_params(priors, f"barrier_{g}") for g in ("sideswipe", "non_sideswipe")}
+    unknown = sorted(set(arrays["group"]) - set(ab))
+    if unknown:
+        raise InputError(f"{source}: column 'group': unknown group(s) {unknown}; expected sideswipe or non_sideswipe")
+    gidx = np.asarray([0 if g == "sideswipe" else 1 for g in arrays["group"]])
+    table = {q: np.asarray([ab["sideswipe"][q], ab["non_sideswipe"][q]]) for q in ("e", "mu_frac")}
+    phi_sd = np.where(arrays["phi_measured"], PHI_MEASURED_PRIOR_SD, settings.phi_prior_sd)
+    model_data = {
+        "phys": I.physics_arrays(arrays),
+        "obs": arrays["obs"], "sigma": arrays["sigma"], "mask": arrays["mask"],
+        "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][gidx],
+        "phi_nom": arrays["phi"], "phi_sd": phi_sd,
+    }
+    meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
+    return model_data, meta
+
+
+# --------------------------------------------------------------------------
+# model
+
+
+def _unpack(effects, flat):
+    return tuple({p.name: flat[f"{x.name}.{p.name}"] for p in x.params} for x in effects)
+
+
+def predictions(phys, e, mu_frac, phi, k, effects, effect_params):
+    """(n_tests, n_channels) predictions; vmapped :func:`instruments.predict_vector`."""
+    import jax
+
+    f = functools.partial(I.predict_vector, effects=effects)
+    return jax.vmap(lambda t, a, b, c, d: f(t, a, b, c, d, effect_params=effect_params))(phys, e, mu_frac, phi, k)
+
+
+def local_params(z_phi, phi_nom, phi_sd):
+    return phi_nom + phi_sd * z_phi
+
+
+def model(data, effects=()):
+    """numpyro model: per-test e, mu/mu0, phi, k; shared effect parameters; masked Normal channels."""
+    import jax.numpy as jnp
+    import numpyro
+    import numpyro.distributions as dist
+
+    flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
+    n = data["obs"].shape[0]
+    loc, sd, lo, hi = K_PRIOR
+    with numpyro.plate("tests", n):
+        e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
+        mu = numpyro.sample("mu_frac", dist.Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
+        z = numpyro.sample("phi_z", dist.Normal(0.0, 1.0))
+        k = numpyro.sample("k", dist.TruncatedNormal(loc, sd, low=lo, high=hi))
+    phi = local_params(z, data["phi_nom"], data["phi_sd"])
+    pred = predictions(data["phys"], e, mu, phi, k, effects, _unpack(effects, flat))
+    ll = data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"])
+    numpyro.factor("loglik", jnp.sum(ll))
+
+
+_SAMPLERS = {}
+
+
+def _sampler(effects, settings, n):
+    """One compiled NUTS per (effect set, settings, size): databases of the same size reuse it."""
+    from numpyro.infer import MCMC, NUTS
+
+    key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n)
+    if key not in _SAMPLERS:
+        kernel = NUTS(functools.partial(model, effects=effects), target_accept_prob=settings.target_accept)
+        _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws,
+                              num_chains=settings.chains, chain_method="sequential", progress_bar=True,
+                              jit_model_args=True)
+    return _SAMPLERS[key]
+
+
+@dataclass
+class Fit:
+    """A fitted test-level model and its criticism."""
+
+    effects: tuple
+    samples: dict  # site -> (chains, draws, ...)
+    pred: np.ndarray  # (S, n, C)
+    loglik: np.ndarray  # (S, n): per test
+    elpd_i: np.ndarray  # (items,) PSIS-LOO per measured value, in mask order
+    pareto_k: np.ndarray  # (items,)
+    loo_pit: np.ndarray  # (n, C), NaN where not measured
+    ppc_p: np.ndarray  # (n, C) two-sided posterior-predictive p
+    z_loo: np.ndarray  # (n, C) standardised LOO residual
+    interval90: np.ndarray  # (n, C, 2) posterior-predictive 90 % (with noise)
+    diagnostics: dict
+    effect_summary: dict = field(default_factory=dict)
+
+    @property
+    def elpd(self):
+        return float(self.elpd_i.sum())
+
+    @property
+    def elpd_se(self):
+        return float(math.sqrt(len(self.elpd_i) * np.var(self.elpd_i)))
+
+
+def fit(data, effects=(), settings=Settings(), *, progress=False):
+    """NUTS on the test-level model, then posterior predictive, PSIS-LOO and LOO-PIT."""
+    import jax
+    import numpyro
+
+    from .inference import enable_compilation_cache, run_mcmc
+
+    numpyro.enable_x64()
+    enable_compilation_cache()
+    n = data["obs"].shape[0]
+    mcmc = _sampler(effects, settings, n)
+    run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
+    samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
+    diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
+    return criticise(data, effects, samples, diverging)
+
+
+@functools.lru_cache(maxsize=32)
+def _predict_draws(effects):
+    import jax
+
+    def one(phys, e, mu, phi, k, flat):
+        return predictions(phys, e, mu, phi, k, effects, _unpack(effects, flat))
+
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, 0)))
+
+
+def criticise(data, effects, samples, diverging=0):
+    """Everything :class:`Fit` holds, from posterior draws."""
+    from numpyro.diagnostics import summary
+    from scipy.special import logsumexp
+    from scipy.stats import norm
+
+    flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
+    phi = local_params(flat["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
+    eff = {f"{x.name}.{p.name}": flat[f"{x.name}.{p.name}"] for x in effects for p in x.params}
+    pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], flat["mu_frac"], phi, flat["k"], eff))
+    obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
+    zs = (obs[None] - pred) / sigma[None]
+    ll_c = np.where(mask[None], -0.5 * zs**2 - np.log(sigma[None]) - 0.5 * math.log(2 * math.pi), 0.0)
+    loglik = ll_c.sum(-1)  # (S, n)
+    # Leave one *measurement* out: is each measured value predicted by the test's other
+    # measurements and the population? (Leaving a whole test out would send its own
+    # parameters back to their prior, and PSIS would fail.)
+    n, C = mask.shape
+    ii, cc = np.nonzero(mask)
+    items = ll_c[:, ii, cc].T  # (items, S)
+    lw, khat = _psis(-items)
+    elpd_i = logsumexp(lw + items, axis=1)
+    w = np.exp(lw)
+    z_items = zs[:, ii, cc].T  # (items, S)
+    pred_items = pred[:, ii, cc].T
+    loo_pit = np.full((n, C), np.nan)
+    loo_pit[ii, cc] = np.sum(w * norm.cdf(z_items), axis=1)
+    mean_loo = np.sum(w * pred_items, axis=1)
+    var_loo = np.sum(w * (pred_items - mean_loo[:, None]) ** 2, axis=1)
+    z_loo = np.full((n, C), np.nan)
+    z_loo[ii, cc] = (obs[ii, cc] - mean_loo) / np.sqrt(sigma[ii, cc] ** 2 + var_loo)
+    ppc = norm.cdf(zs).mean(0)
+    ppc_p = 2 * np.minimum(ppc, 1 - ppc)
+    rng = np.random.default_rng(0)
+    rep = pred + sigma[None] * rng.standard_normal(pred.shape)
+    interval = np.stack([np.quantile(rep, 0.05, axis=0), np.quantile(rep, 0.95, axis=0)], -1)
+    ppc_p[~mask] = np.nan
+    sites = [k for k in samples if k not in ("phi_z",)]
+    summ = summary({k: samples[k] for k in sites}, group_by_chain=True)
+    rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
+    ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
+    diagnostics = {"divergences": diverging, "max_r_hat": rhat, "min_ess": ess}
+    effect_summary = {}
+    for name, draws in eff.items():
+        effect_summary[name] = {"mean": float(np.mean(draws)), "median": float(np.median(draws)),
+                                "eti90": [float(np.quantile(draws, 0.05)), float(np.quantile(draws, 0.95))]}
+    return Fit(tuple(effects), samples, pred, loglik, elpd_i, khat, loo_pit, ppc_p, z_loo, interval, diagnostics,
+               effect_summary)
+
+
+def _psis(log_ratios):
+    """Pareto-smoothed importance log weights along the last axis, normalised (arviz-stats)."""
+    from arviz_stats.base.array import array_stats
+    from scipy.special import logsumexp
+
+    lw, khat = array_stats.psislw(log_ratios, r_eff=1.0, axis=-1)
+    lw = np.asarray(lw)
+    return lw - logsumexp(lw, axis=-1, keepdims=True), np.asarray(khat)
+
+
+def diagnostics_problems(fit_):
+    """Diagnostics failures of a check fit (the thresholds of :mod:`bayes_sideswipe.criticism`)."""
+    from .criticism import ESS_MIN, RHAT_MAX
+
+    d = fit_.diagnostics
+    out = []
+    if d["divergences"]:
+        out.append(f"{d['divergences']} divergent transitions")
+    for site, r in d["max_r_hat"].items():
+        if not r <= RHAT_MAX:
+            out.append(f"R-hat of {site} up to {r:.3f} (> {RHAT_MAX})")
+    for site, e in d["min_ess"].items():
+        if not e >= ESS_MIN:
+            out.append(f"bulk ESS of {site} down to {e:.0f} (< {ESS_MIN})")
+    return out
+
+
+def loo_warnings(fit_):
+    """PSIS-LOO reliability (Vehtari et al. 2017: Pareto k > 0.7 means that measurement's LOO is approximate)."""
+    bad_k = int(np.sum(fit_.pareto_k > 0.7))
+    if bad_k:
+        return [f"PSIS-LOO approximate for {bad_k} of {len(fit_.pareto_k)} measurements (Pareto k > 0.7, "
+                f"max {float(np.max(fit_.pareto_k)):.2f})"]
+    return []
+
+
+# --------------------------------------------------------------------------
+# verdict
+
+
+def rmse(fit_):
+    """Root mean square of the standardised LOO residuals over all measured channels."""
+    z = fit_.z_loo[np.isfinite(fit_.z_loo)]
+    return float(np.sqrt(np.mean(z**2)))
+
+
+def verdict(fit_, meta):
+    """Where the model fails: flagged (test, channel) items and the binomial test against the nominal rate."""
+    from scipy.stats import binom
+
+    arrays = meta["arrays"]
+    p_loo = 2 * np.minimum(fit_.loo_pit, 1 - fit_.loo_pit)
+    measured = np.isfinite(p_loo)
+    flagged = measured & (p_loo < FLAG_P)
+    n_items, n_flag = int(measured.sum()), int(flagged.sum())
+    p_binom = float(binom.sf(n_flag - 1, n_items, FLAG_P)) if n_flag else 1.0
+    by_channel = {c: int(flagged[:, j].sum()) for j, c in enumerate(I.CHANNELS) if measured[:, j].any()}
+    by_group = {}
+    for g in sorted(set(arrays["group"])):
+        sel = np.asarray(arrays["group"]) == g
+        by_group[g] = {"flagged": int(flagged[sel].sum()), "items": int(measured[sel].sum()),
+                       "rmse": float(np.sqrt(np.nanmean(fit_.z_loo[sel] ** 2)))}
+    tests = [{"test_id": arrays["test_id"][i], "channels": [I.CHANNELS[j] for j in np.flatnonzero(flagged[i])]}
+             for i in range(flagged.shape[0]) if flagged[i].any()]
+    return {"items": n_items, "flagged": n_flag, "expected": FLAG_P * n_items, "p_binomial": p_binom,
+            "fails": p_binom < FAIL_P, "by_channel": by_channel, "by_group": by_group, "tests": tests,
+            "rmse": rmse(fit_)}
+
+
+# --------------------------------------------------------------------------
+# which effect is missing: score tests and signatures
+
+
+def _point(fit_, data):
+    """Posterior medians of the per-test parameters (natural scale) and effect parameters."""
+    s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in fit_.samples.items()}
+    phi = local_params(s["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
+    theta = np.stack([np.median(s["e"], 0), np.median(s["mu_frac"], 0), np.median(phi, 0), np.median(s["k"], 0)], -1)
+    current = {f"{x.name}.{p.name}": float(np.median(s[f"{x.name}.{p.name}"])) for x in fit_.effects for p in x.params}
+    return theta, current
+
+
+def _prior_precision(data):
+    """Diagonal prior precision of (e, mu/mu0, phi, k) per test (the priors' curvature, linearised)."""
+    def beta_var(ab):
+        a, b = ab[:, 0], ab[:, 1]
+        return a * b / ((a + b) ** 2 * (a + b + 1))
+
+    phi_sd = np.maximum(data["phi_sd"], 1e-4)  # a fixed phi: stiff, not singular
+    k_sd = np.where(np.asarray(data["phys"]["has_inertia"]), 1e-4, K_PRIOR[1])
+    return np.stack([1 / beta_var(data["e_ab"]), 1 / beta_var(data["mu_ab"]), 1 / phi_sd**2, 1 / k_sd**2], -1)
+
+
+@functools.lru_cache(maxsize=64)
+def _jacobian_fn(base_effects, candidate):
+    """jit-compiled (residual, J_theta, J_beta) of one candidate (cached: reused across databases)."""
+    import jax
+
+    effects = tuple(base_effects) + (candidate,)
+    names = [p.name for p in candidate.params]
+
+    def f(th, beta, phys, base_params):
+        p = dict(zip(names, beta))
+        return I.predict_vector(phys, th[0], th[1], th[2], th[3], effects, tuple(base_params) + (p,))
+
+    ax = (0, None, 0, None)
+    return jax.jit(lambda th, beta, phys, bp: (jax.vmap(f, in_axes=ax)(th, beta, phys, bp),
+                                               jax.vmap(jax.jacfwd(f, argnums=0), in_axes=ax)(th, beta, phys, bp),
+                                               jax.vmap(jax.jacfwd(f, argnums=1), in_axes=ax)(th, beta, phys, bp)))
+
+
+def _jacobians(data, base_effects, current, candidate, theta):
+    """Standardised residuals r (n, C), J_theta (n, C, 4) and J_beta (n, C, q) at the candidate's null."""
+    import jax.numpy as jnp
+
+    null = jnp.asarray([p.null for p in candidate.params], dtype=jnp.float64)
+    base_params = _unpack(base_effects, {k: jnp.asarray(v) for k, v in current.items()})
+    pred, jt, jb = _jacobian_fn(tuple(base_effects), candidate)(jnp.asarray(theta), null, data["phys"], base_params)
+    scale = data["mask"] / data["sigma"]
+    r = (data["obs"] - np.asarray(pred)) * scale
+    return r, np.asarray(jt) * scale[..., None], np.asarray(jb) * scale[..., None]
+
+
+def _efficient(Jt, Jb, prec):
+    """Project J_beta off what each test's own parameters (with their prior) can mimic."""
+    out = np.empty_like(Jb)
+    for i in range(Jt.shape[0]):
+        A = Jt[i].T @ Jt[i] + np.diag(prec[i])
+        out[i] = Jb[i] - Jt[i] @ np.linalg.solve(A, Jt[i].T @ Jb[i])
+    return out
+
+
+def score_tests(fit_, data, candidates):
+    """Rank candidate effects by the score (LM) test at their null value; returns a list of dicts, best first."""
+    from scipy.stats import chi2
+
+    theta, current = _point(fit_, data)
+    prec = _prior_precision(data)
+    rows = []
+    for cand in candidates:
+        r, Jt, Jb = _jacobians(data, fit_.effects, current, cand, theta)
+        Je = _efficient(Jt, Jb, prec)
+        # The efficient score: at the posterior median (not exactly the mode) r keeps a part the
+        # tests' own parameters would absorb; projecting it out keeps that part out of the statistic.
+        U = np.einsum("ncq,nc->q", Je, r)
+        info = np.einsum("ncq,ncp->qp", Jb, Je)  # J_b' M J_b: the efficient information
+        info = 0.5 * (info + info.T)
+        lm = float(U @ np.linalg.pinv(info, rcond=1e-10) @ U)
+        if len(cand.params) == 1 and cand.params[0].null == cand.params[0].low and U[0] < 0:
+            lm = 0.0  # one-sided: the data push the parameter below its bound
+        cov = np.linalg.pinv(info, rcond=1e-10)
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        prior_sd = np.asarray([float(np.sqrt(p.prior.variance)) for p in cand.params])
+        # Smallest size detected with 80 % power at alpha = 0.001, per parameter (linearised).
+        mde = np.where(np.diag(info) > 0, math.sqrt(NCP_DETECT) * se, np.inf)
+        rss = float(np.sum(r**2))
+        rows.append({"effect": cand.name, "lm": lm, "df": len(cand.params), "p": float(chi2.sf(lm, len(cand.params))),
+                     "explains": lm / rss if rss > 0 else 0.0,
+                     "step": {p.name: float(v) for p, v in zip(cand.params, cov @ U)},
+                     "mde": {p.name: float(v) for p, v in zip(cand.params, mde)},
+                     "detectable": bool(np.any(mde < prior_sd)),
+                     "signature": Je.reshape(-1, Je.shape[-1])})
+    rows.sort(key=lambda d: (-d["lm"], d["effect"]))
+    return rows
+
+
+def _canonical_correlation(a, b):
+    """Largest canonical correlation between the column spaces of a and b (cosine of the smallest angle)."""
+    def basis(m):
+        u, s, _ = np.linalg.svd(m, full_matrices=False)
+        return u[:, s > 1e-9 * max(s.max(), 1e-300)]
+
+    qa, qb = basis(a), basis(b)
+    if qa.shape[1] == 0 or qb.shape[1] == 0:
+        return float("nan")
+    return float(np.clip(np.linalg.svd(qa.T @ qb, compute_uv=False).max(), 0.0, 1.0))
+
+
+def similarity_matrix(ranking):
+    names = [r["effect"] for r in ranking]
+    m = np.full((len(names), len(names)), np.nan)
+    for i, a in enumerate(ranking):
+        for j, b in enumerate(ranking):
+            m[i, j] = 1.0 if i == j else _canonical_correlation(a["signature"], b["signature"])
+    return names, m
+
+
+def identifiability(fit_, data, meta, candidates, *, leading=None):
+    """Which candidates the instrumentation can detect and tell apart, and which instruments would separate them.
+
+    ``leading``: the candidates to separate (default: the two best by score
+    test). Instruments not yet carried by every test are tried one at a time,
+    then in pairs, with :data:`bayes_sideswipe.instruments.TYPICAL_SIGMA`.
+    """
+    import itertools
+
+    ranking = score_tests(fit_, data, candidates)
+    names, sim = similarity_matrix(ranking)
+    lead = list(leading or [r["effect"] for r in ranking[:2]])
+    idx = [names.index(n) for n in lead]
+
+    def assess(ranked, sim_m):
+        undetectable = [r["effect"] for r in ranked if not r["detectable"]]
+        pairs = [(names[a], names[b], float(sim_m[a, b])) for ai, a in enumerate(idx) for b in idx[ai + 1:]]
+        worst = max((v for *_, v in pairs if np.isfinite(v)), default=float("nan"))
+        separable = not any(n in undetectable for n in lead) and (not np.isfinite(worst) or worst < SIMILAR)
+        return {"undetectable": undetectable, "pairs": pairs, "max_similarity": worst, "separable": separable,
+                "mde": {r["effect"]: r["mde"] for r in ranked}}
+
+    now = assess(ranking, sim)
+    every, _ = I.present_instruments(meta["arrays"])
+    missing = [k for k in I.INSTRUMENTS if k not in every]
+    options = []
+    for size in (1, 2):
+        for combo in itertools.combinations(missing, size):
+            arr2 = meta["arrays"]
+            for inst in combo:
+                arr2 = I.with_instrument(arr2, inst)
+            data2 = dict(data, obs=arr2["obs"], sigma=arr2["sigma"], mask=arr2["mask"], phys=I.physics_arrays(arr2))
+            # The added channels have no observations: only Jacobians (signatures, MDEs) are used.
+            r2 = sorted(score_tests(fit_, data2, candidates), key=lambda d: names.index(d["effect"]))
+            option = assess(r2, similarity_matrix(r2)[1])
+            option["instruments"] = list(combo)
+            options.append(option)
+        if any(o["separable"] for o in options):
+            break  # a single instrument is enough: do not recommend two
+    options.sort(key=lambda o: (not o["separable"], len(o["instruments"]),
+                                o["max_similarity"] if np.isfinite(o["max_similarity"]) else 2.0))
+    recommend = next((o["instruments"] for o in options if o["separable"]), None)
+    return {"ranking": [{k: v for k, v in r.items() if k != "signature"} for r in ranking],
+            "similarity": {"effects": names, "matrix": sim.tolist()}, "leading": lead, "now": now,
+            "options": options, "recommend": recommend, "instruments_present": every}
+
+
+def conclude(ranking, steps, ident, alpha):
+    """One sentence for the report: which effect, if any, the data point to, and whether it can be named."""
+    accepted = [s for s in steps if s["accepted"]]
+    top = ranking[0] if ranking else None
+    if not accepted and (top is None or top["p"] >= alpha):
+        best = f" (best score-test p = {top['p']:.3g})" if top else ""
+        return {"named": None, "separable": None,
+                "text": f"no missing effect is indicated{best}; adding the best candidate does not improve ELPD-LOO by 2 SE"}
+    gap = top["lm"] - (ranking[1]["lm"] if len(ranking) > 1 else 0.0)
+    now = ident["now"]
+    if now["separable"] and gap >= DECISIVE:
+        first = accepted[0]["effect"] if accepted else top["effect"]
+        return {"named": first, "separable": True,
+                "text": f"{first} is the missing effect the data point to; it is distinguishable from the other candidates "
+                        f"(signature correlation {now['max_similarity']:.2f}, score-statistic gap {gap:.0f})"}
+    if any(n in now["undetectable"] for n in ident["leading"]):
+        why = ", ".join(n for n in ident["leading"] if n in now["undetectable"]) + \
+            " would be absorbed by the tests' own parameters at plausible sizes"
+    elif not now["separable"]:
+        why = f"their residual signatures have canonical correlation {now['max_similarity']:.2f} (>= {SIMILAR})"
+    else:
+        why = f"their score statistics differ by only {gap:.1f} (< {DECISIVE})"
+    measure = (f"measuring {' and '.join(ident['recommend'])} would separate them" if ident["recommend"]
+               else "no one or two added instruments would separate them")
+    return {"named": None, "separable": False,
+            "text": f"the leading candidates {' and '.join(ident['leading'])} cannot be told apart with this "
+                    f"instrumentation ({why}); {measure}"}
+
+
+# --------------------------------------------------------------------------
+# the loop: base model, rank, confirm, history
+
+
+def compare(new, old):
+    """ELPD-LOO difference new - old and its standard error (paired over tests)."""
+    d = new.elpd_i - old.elpd_i
+    return float(d.sum()), float(math.sqrt(len(d) * np.var(d)))
+
+
+def history_row(label, fit_, meta):
+    v = verdict(fit_, meta)
+    return {"model": label, "effects": [x.name for x in fit_.effects], "rmse": v["rmse"], "elpd": fit_.elpd,
+            "elpd_se": fit_.elpd_se, "flagged": v["flagged"], "items": v["items"], "fails": v["fails"],
+            "effect_sizes": fit_.effect_summary, "diagnostics_ok": not diagnostics_problems(fit_),
+            "loo_warnings": loo_warnings(fit_)}
+
+
+def run_check(records, candidates, settings=Settings(), *, source="<tests>", progress=False, log=None):
+    """Base fit, verdict, score ranking, confirming fits, forward selection; returns a JSON-ready report.
+
+    At each step the best-ranked remaining candidate is fitted; it is kept
+    only if ELPD-LOO improves by more than 2 standard errors. The base model
+    and every tried model go into ``history``.
+    """
+    log = log or (lambda *_: None)
+    data, meta = prepare(records, settings, source=source)
+    log(f"fitting the base model on {len(meta['arrays']['test_id'])} tests")
+    current = fit(data, (), settings, progress=progress)
+    base = current
+    history = [history_row("base (rigid-body PIM)", current, meta)]
+    steps = []
+    remaining = list(candidates)
+    ident = identifiability(current, data, meta, remaining) if remaining else None
+    first_ranking = score_tests(current, data, remaining) if remaining else []
+    for _ in range(settings.max_effects):
+        if not remaining:
+            break
+        ranking = score_tests(current, data, remaining)
+        best = ranking[0]
+        if steps and best["p"] >= settings.alpha:
+            break  # after the first step, only significant candidates are tried
+        cand = next(c for c in remaining if c.name == best["effect"])
+        log(f"confirming fit with {cand.name}")
+        trial = fit(data, current.effects + (cand,), settings, progress=progress)
+        d, se = compare(trial, current)
+        accepted = d > 2 * se
+        row = history_row(" + ".join(["base"] + [x.name for x in trial.effects]), trial, meta)
+        row.update(elpd_diff=d, elpd_diff_se=se, accepted=accepted)
+        history.append(row)
+        steps.append({"effect": cand.name, "ranking": [{k: v for k, v in r.items() if k != "signature"}
+                                                       for r in ranking],
+                      "elpd_diff": d, "elpd_diff_se": se, "accepted": accepted,
+                      "rmse_before": rmse(current), "rmse_after": rmse(trial),
+                      "effect_sizes": trial.effect_summary, "diagnostics": diagnostics_problems(trial),
+                      "loo_warnings": loo_warnings(trial)})
+        if not accepted:
+            break
+        current = trial
+        remaining = [c for c in remaining if c.name != cand.name]
+    return {
+        "source": source, "priors": meta["priors"], "settings": settings.__dict__,
+        "instruments": dict(zip(("every_test", "some_tests"), I.present_instruments(meta["arrays"]))),
+        "tests": meta["arrays"]["test_id"], "base": verdict(base, meta),
+        "base_diagnostics": diagnostics_problems(base), "final_model": [x.name for x in current.effects],
+        "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current),
+        "steps": steps, "history": history, "identifiability": ident,
+        "conclusion": conclude(first_ranking, steps, ident, settings.alpha) if remaining else None,
+        "_fits": {"base": base, "final": current}, "_meta": meta, "_data": data,
+    }
+
+
+def with_settings(settings, **changes):
+    return replace(settings, **changes)

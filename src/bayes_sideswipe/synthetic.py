@@ -1,0 +1,179 @@
+"""Synthetic barrier-test databases whose truth may include a hidden effect.
+
+Used to prove the model-criticism loop (:mod:`bayes_sideswipe.check`): the
+generator knows an effect the fitting code is not told about, and the check
+must find it. Spread of vehicles, geometry and parameters follows the IIHS
+small-overlap tests (Appendix 2): test speed 64.4 km/h, test masses of
+sedans to pickups, radius of gyration about 1.45 m, phi 20-40 deg, Γ and the
+group's ``e``, ``mu/mu0`` from the shipped priors. Noise is of realistic
+size (:data:`NOISE`).
+
+Instrumentation levels (:data:`LEVELS`): ``"video"`` (the paper's: video
+kinematics only; ``phi`` is a nominal value to within 3 deg, not a
+measurement), ``"full"`` (video, yaw-rate sensor, load cells, measured
+``phi``, accelerometer).
+"""
+
+import math
+
+import numpy as np
+
+from .errors import InputError
+
+NOISE = {
+    "video_vx": 0.2, "video_vy": 0.2, "video_omega": math.radians(3.0),  # m/s, m/s, rad/s
+    "gyro_omega": math.radians(1.0),
+    "impulse": 0.01,  # fraction of the impulse magnitude (load cells, ~1 %)
+    "phi_measured": math.radians(2.0),
+    "accel_dv": 0.2,
+}
+NOMINAL_PHI_SD = math.radians(3.0)  # "video" level: phi known to about this from the crush geometry
+LEVELS = {
+    "video": ("video",),
+    "full": ("video", "yaw_rate_sensor", "load_cells", "measured_phi", "accelerometer"),
+}
+ACCEL_LOCATION = (-0.3, 0.05)  # m, body frame
+
+
+def _draw_test(rng, groups):
+    g = "sideswipe" if rng.random() < 0.6 else "non_sideswipe"
+    pe, pm, pg = groups[g]["e"], groups[g]["mu_frac"], groups[g]["gamma"]
+    mass = rng.uniform(1150.0, 2600.0)
+    k = rng.normal(1.45, 0.08)
+    return {
+        "group": g,
+        "mass": mass, "yaw_inertia": k**2 * mass,
+        "v0": 17.9 + rng.normal(0.0, 0.15),
+        "d": rng.uniform(1.9, 2.6), "phi": math.radians(rng.uniform(20.0, 40.0)),
+        "gamma": rng.normal(*pg),
+        "e": float(np.clip(rng.beta(*pe), 0.0, 0.6)), "mu_frac": float(np.clip(rng.beta(*pm), 0.05, 1.0)),
+    }
+
+
+def generate(n=40, *, effects=(), effect_params=(), level="full", seed=0, priors=None):
+    """A records DataFrame (schema 1.1, SI, validated) and the truth.
+
+    ``effects``/``effect_params``: the hidden truth (effect objects of
+    :mod:`bayes_sideswipe.effects` and one parameter dict each). Returns
+    ``(records, truth)``; ``truth`` holds the per-test parameters, the
+    effects' names and parameters, and ``phi_prior_sd`` (how well ``phi`` is
+    known when it is not measured).
+    """
+    import jax.numpy as jnp
+    import pandas as pd
+
+    from . import instruments as I
+    from .priors import group_density_params, load_priors
+    from .records import validate_records
+
+    if level not in LEVELS:
+        raise InputError(f"instrumentation level {level!r}: expected one of {sorted(LEVELS)}")
+    if n < 1:
+        raise InputError(f"n must be >= 1, got {n}")
+    priors = priors or load_priors(version=1)
+    groups = {g: group_density_params(priors, f"barrier_{g}") for g in ("sideswipe", "non_sideswipe")}
+    rng = np.random.default_rng([seed, 5])
+    have = LEVELS[level]
+    rows, truth_rows = [], []
+    while len(rows) < n:
+        t = _draw_test(rng, groups)
+        test = {"mass": t["mass"], "inertia": t["yaw_inertia"], "has_inertia": True, "v0": t["v0"], "vy0": 0.0,
+                "omega0": 0.0, "d": t["d"], "gamma": t["gamma"],
+                "accel_x": ACCEL_LOCATION[0], "accel_y": ACCEL_LOCATION[1]}
+        test = {k: jnp.asarray(v, dtype=jnp.float64) for k, v in test.items()}
+        ch = I.predict(test, t["e"], t["mu_frac"], t["phi"], 0.0, effects, effect_params)
+        ch = {k: float(v) for k, v in ch.items()}
+        base = I.predict(test, t["e"], t["mu_frac"], t["phi"], 0.0)
+        # Stay inside rigid-body PIM's admissible region (compressive impulse, energy lost, vehicle moving on).
+        p_n = -(float(base["impulse_x"]) * math.cos(t["gamma"]) + float(base["impulse_y"]) * math.sin(t["gamma"]))
+        if not (p_n > 0 and ch["video_vx"] > 1.0 and all(map(math.isfinite, ch.values()))):
+            continue
+        i = len(rows) + 1
+        row = {"test_id": f"SYN{seed:03d}-{i:03d}", "configuration": "barrier", "vehicle_type": "synthetic",
+               "barrier_type": "synthetic", "group": t["group"], "source": f"bayes_sideswipe.synthetic seed {seed}",
+               "mass": t["mass"], "yaw_inertia": t["yaw_inertia"], "v0": t["v0"], "d": t["d"], "gamma": t["gamma"]}
+        noise = rng.normal(size=9)
+        row["vx_post"] = ch["video_vx"] + NOISE["video_vx"] * noise[0]
+        row["vy_post"] = ch["video_vy"] + NOISE["video_vy"] * noise[1]
+        row["omega_post"] = ch["video_omega"] + NOISE["video_omega"] * noise[2]
+        row.update(sigma_vx=NOISE["video_vx"], sigma_vy=NOISE["video_vy"], sigma_omega=NOISE["video_omega"])
+        if "yaw_rate_sensor" in have:
+            row.update(gyro_omega=ch["gyro_omega"] + NOISE["gyro_omega"] * noise[3],
+                       sigma_gyro_omega=NOISE["gyro_omega"])
+        if "load_cells" in have:
+            s = NOISE["impulse"] * math.hypot(ch["impulse_x"], ch["impulse_y"])
+            row.update(impulse_x=ch["impulse_x"] + s * noise[4], impulse_y=ch["impulse_y"] + s * noise[5],
+                       sigma_impulse=s)
+        if "measured_phi" in have:
+            row.update(phi=t["phi"] + NOISE["phi_measured"] * noise[6], sigma_phi=NOISE["phi_measured"])
+        else:
+            row["phi"] = t["phi"] + NOMINAL_PHI_SD * noise[6]
+        if "accelerometer" in have:
+            row.update(accel_x=ACCEL_LOCATION[0], accel_y=ACCEL_LOCATION[1], sigma_accel_dv=NOISE["accel_dv"],
+                       accel_dvx=ch["accel_dvx"] + NOISE["accel_dv"] * noise[7],
+                       accel_dvy=ch["accel_dvy"] + NOISE["accel_dv"] * noise[8])
+        rows.append(row)
+        truth_rows.append({"test_id": row["test_id"], **{k: t[k] for k in ("group", "e", "mu_frac", "phi")}})
+    records = validate_records(pd.DataFrame(rows), source=f"synthetic database (seed {seed}, level {level})")
+    truth = {
+        "tests": pd.DataFrame(truth_rows),
+        "effects": {x.name: {k: float(v) for k, v in p.items()} for x, p in zip(effects, effect_params)},
+        "level": level,
+        "phi_prior_sd": 0.0 if "measured_phi" in have else NOMINAL_PHI_SD,
+    }
+    return records, truth
+
+
+def write_csv(records, path):
+    """Write records as a test-record CSV (SI, only the columns in use), atomically; returns the path."""
+    from ._io import write_text_atomic
+
+    used = [c for c in records.columns if records[c].notna().any()]
+    return write_text_atomic(path, records[used].to_csv(index=False, float_format="%.10g"))
+
+
+def parse_effect_assignments(specs):
+    """``["tire_impulse:tau=1.0", "marker_offset:dx=0.3,dy=0.2", "my.py:bias=0.1"]`` -> (effects, params)."""
+    from .effects import load_effects
+
+    effects, params = [], []
+    for spec in specs:
+        name, _, assign = spec.rpartition(":") if "=" in spec else (spec, "", "")
+        (effect,) = load_effects([name])
+        values = {}
+        for item in filter(None, assign.split(",")):
+            key, _, val = item.partition("=")
+            known = [p.name for p in effect.params]
+            if key not in known:
+                raise InputError(f"effect {effect.name!r}: unknown parameter {key!r}; expected one of {known}")
+            try:
+                values[key] = float(val)
+            except ValueError:
+                raise InputError(f"effect {effect.name!r}: parameter {key!r} = {val!r} is not a number") from None
+        missing = [p.name for p in effect.params if p.name not in values]
+        if missing:
+            raise InputError(f"effect {effect.name!r}: give a value for {missing} (e.g. {effect.name}:{missing[0]}=...)")
+        effects.append(effect)
+        params.append(values)
+    return tuple(effects), tuple(params)
+
+
+def add_cli_arguments(p):
+    p.add_argument("--out", required=True, help="CSV file to write (test-record schema 1.1)")
+    p.add_argument("--n", type=int, default=40, help="number of barrier tests (default 40)")
+    p.add_argument("--level", choices=sorted(LEVELS), default="full", help="instrumentation (default full)")
+    p.add_argument("--hidden", action="append", default=[],
+                   help="hidden effect with its true size, e.g. tire_impulse:tau=1.0 (repeatable; default none)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run_cli)
+    return p
+
+
+def run_cli(args):
+    effects, params = parse_effect_assignments(args.hidden)
+    records, truth = generate(args.n, effects=effects, effect_params=params, level=args.level, seed=args.seed)
+    write_csv(records, args.out)
+    hidden = ", ".join(f"{k} {v}" for k, v in truth["effects"].items()) or "none"
+    print(f"{args.out}: {len(records)} synthetic barrier tests, instrumentation {args.level}, hidden effect: {hidden}"
+          + (f"; check with --phi-prior-sd {math.degrees(truth['phi_prior_sd']):g}" if truth["phi_prior_sd"] else ""))
+    return 0
