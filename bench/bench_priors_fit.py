@@ -1,19 +1,38 @@
-"""Benchmark: wall time of the hierarchical prior fit, with ESS and R-hat of the population parameters.
+"""Benchmark: wall time of ``priors fit`` and of ``priors update`` with 10 new tests, with ESS and R-hat.
 
     PYTHONPATH=src python bench/bench_priors_fit.py [--chains 4 --warmup 1000 --draws 2000]
+        [--chain-method sequential|parallel|vectorized] [--skip-fit] [--skip-update]
 
-The first fit may compile (cold persistent cache); the second runs with a warm
-compilation cache (inference.enable_compilation_cache) and is the number to
-report. Set BAYES_SIDESWIPE_CACHE_DIR to an empty folder for a cold first run.
+Each timed call runs twice: the first may compile (cold persistent cache), the
+second runs with a warm compilation cache (inference.enable_compilation_cache)
+and is the number to report. ``fit``: hierarchical fit of the 41 Appendix 2
+Part 1 tests plus writing the prior file. ``update``: 10 synthetic barrier
+sideswipe tests (hierarchical.simulate_barrier_tests, seed 0) added to a copy
+of the priors folder in a temporary directory (validation, refit on 51 tests,
+PSIS influence, atomic writes). ``--chain-method parallel`` runs the chains on
+``--devices`` host devices (set before JAX starts). Set
+BAYES_SIDESWIPE_CACHE_DIR to an empty folder for a cold first run.
 """
 
 import argparse
 import os
 import platform
 import sys
+import tempfile
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
+
+
+def _report(label, seconds, result):
+    d = result["diagnostics"]
+    print(f"{label}: {seconds:.1f} s; divergences {d['divergences']}, max R-hat (all sites) {d['max_r_hat']:.4f}, "
+          f"min ESS {d['min_ess']:.0f}")
+    print(f"  {'parameter':<12} {'R-hat':>22} {'ESS':>16}")
+    for site, stats in d["population"].items():
+        rh = ", ".join(f"{v:.4f}" for v in stats["r_hat"])
+        es = ", ".join(f"{v:.0f}" for v in stats["ess"])
+        print(f"  {site:<12} {rh:>22} {es:>16}")
 
 
 def main(argv=None):
@@ -22,27 +41,52 @@ def main(argv=None):
     parser.add_argument("--warmup", type=int, default=1000)
     parser.add_argument("--draws", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--repeats", type=int, default=1, help="warm runs after the first")
+    parser.add_argument("--chain-method", default="sequential", choices=("sequential", "parallel", "vectorized"))
+    parser.add_argument("--devices", type=int, default=os.cpu_count() or 1, help="host devices for 'parallel'")
+    parser.add_argument("--skip-fit", action="store_true")
+    parser.add_argument("--skip-update", action="store_true")
     args = parser.parse_args(argv)
+    if args.chain_method == "parallel":
+        import numpyro
+
+        numpyro.set_host_device_count(args.devices)  # must precede every JAX computation
+
+    import csv
+    import shutil
+    from pathlib import Path
 
     from bayes_sideswipe import hierarchical as H
+    from bayes_sideswipe import prior_update as U
+    from bayes_sideswipe.priors import REPO_PRIORS_DIR
 
-    settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws)
+    settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
+                          chain_method=args.chain_method)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus; settings: {settings}")
-    t0 = time.perf_counter()
-    result = H.fit(settings=settings)
-    print(f"first fit (may compile): {time.perf_counter() - t0:.1f} s")
-    for i in range(args.repeats):
-        t0 = time.perf_counter()
-        result = H.fit(settings=settings)
-        print(f"warm fit {i + 1}: {time.perf_counter() - t0:.1f} s")
-    d = result["diagnostics"]
-    print(f"divergences {d['divergences']}, max R-hat (all sites) {d['max_r_hat']:.4f}, min ESS {d['min_ess']:.0f}")
-    print(f"{'parameter':<12} {'R-hat':>18} {'ESS':>18}")
-    for site, stats in d["population"].items():
-        rh = ", ".join(f"{v:.4f}" for v in stats["r_hat"])
-        es = ", ".join(f"{v:.0f}" for v in stats["ess"])
-        print(f"{site:<12} {rh:>18} {es:>18}")
+    with tempfile.TemporaryDirectory() as scratch:
+        scratch = Path(scratch)
+        if not args.skip_fit:
+            for attempt in ("first fit (may compile)", "warm fit"):
+                t0 = time.perf_counter()
+                result = H.fit(settings=settings)
+                H.write_prior_file(result, scratch / "fit.yaml")
+                _report(f"priors fit, {attempt}", time.perf_counter() - t0, result)
+        if not args.skip_update:
+            new = scratch / "new.csv"
+            rows = H.simulate_barrier_tests(10, 0, prefix="BENCH")
+            with open(new, "w", newline="") as f:
+                writer = csv.DictWriter(f, list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+            for attempt in ("first update (may compile)", "warm update"):
+                folder = scratch / attempt.split()[0]
+                folder.mkdir()
+                for name in ("iihs-appendix2-v1.yaml", "iihs-hierarchical-v2.yaml"):
+                    shutil.copy(REPO_PRIORS_DIR / name, folder / name)
+                t0 = time.perf_counter()
+                out = U.update(new, priors_dir=folder, settings=settings, created="2026-12-13", allow_unreliable=True)
+                _report(f"priors update +10 tests, {attempt}", time.perf_counter() - t0, out["result"])
+                if out["problems"]:
+                    print("  UNRELIABLE: " + "; ".join(out["problems"]))
     return 0
 
 

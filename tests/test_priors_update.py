@@ -36,26 +36,7 @@ COLUMNS = ["test_id", "vehicle_label", "configuration", "group", "v0", "d", "phi
 
 def synthetic_rows(n, seed, prefix="SYN"):
     """``n`` barrier sideswipe tests (dict rows, SI strings) from the shifted population."""
-    import jax
-    import numpyro
-
-    numpyro.enable_x64()  # float64 physics, as in the fit (before the first JAX computation)
-
-    from bayes_sideswipe.database import load_barrier_tests
-
-    rng = np.random.default_rng(seed)
-    base = load_barrier_tests()
-    base = base[(base["group"] == "sideswipe") & ~base["outlier"].astype(bool)].reset_index(drop=True)
-    geo = base.iloc[rng.integers(0, len(base), n)]
-    e = rng.beta(TRUE_E * 8, (1 - TRUE_E) * 8, n)
-    mu = rng.beta(TRUE_MU * 30, (1 - TRUE_MU) * 30, n)
-    k = np.clip(rng.normal(1.4, 0.12, n), 1.0, 1.9)
-    cols = [np.asarray(geo[c], dtype=float) for c in ("v0", "d", "phi", "gamma")]
-    out = np.asarray(jax.vmap(H.post_velocity)(*cols, e, mu, k)) + rng.normal(size=(n, 3)) * np.asarray(H.SIGMA)
-    return [{"test_id": f"{prefix}{seed}-{i:03d}", "vehicle_label": "a", "configuration": "barrier",
-             "group": "sideswipe", **{c: repr(float(v[i])) for c, v in zip(("v0", "d", "phi", "gamma"), cols)},
-             "vx_post": repr(float(out[i, 0])), "vy_post": repr(float(out[i, 1])), "omega_post": repr(float(out[i, 2]))}
-            for i in range(n)]
+    return H.simulate_barrier_tests(n, seed, e=(TRUE_E, 8.0), mu_frac=(TRUE_MU, 30.0), prefix=prefix)
 
 
 def write_csv(path, rows, columns=COLUMNS):
@@ -303,7 +284,10 @@ def test_prior_moves_toward_truth_monotonically(shifted):
 @pytest.mark.slow
 def test_reconstruction_moves_exactly_as_the_prior(shifted):
     """CF11002 pinned to v2 and to the updated v3: the posterior under v3 is the v2 posterior
-    reweighted by p_v3(θ) / p_v2(θ) (same likelihood); checked within Monte Carlo error."""
+    reweighted by p_v3(θ) / p_v2(θ) (same likelihood); checked within Monte Carlo error.
+
+    The evidence sigmas are inflated x5 (weak evidence), so that the prior's move of mu/mu0
+    (0.87 -> about 0.74) shows in the posterior well beyond Monte Carlo error."""
     import jax.numpy as jnp
     from jax.scipy.special import logsumexp
 
@@ -312,6 +296,8 @@ def test_reconstruction_moves_exactly_as_the_prior(shifted):
 
     base = load_case(P.REPO_PRIORS_DIR.parent / "cases" / "cf11002.yaml")
     sampler = dataclasses.replace(base.sampler, chains=2, warmup=300, draws=700, seed=3)
+    base = dataclasses.replace(base, evidence=tuple(dataclasses.replace(item, sigma=5 * item.sigma)
+                                                    for item in base.evidence))
     folder = shifted[80]["path"].parent
     runs = {}
     for version in (2, 3):
@@ -347,4 +333,4 @@ def test_reconstruction_moves_exactly_as_the_prior(shifted):
         print(site, "v2", s2[site].mean(), "v3", direct, "v2 reweighted", reweighted, "se", se)
         assert abs(direct - reweighted) < 3 * se, (site, direct, reweighted, se)
         if site == "mu_frac":
-            assert moved > 3 * se  # the prior moved mu/mu0, and the posterior with it
+            assert moved > 3 * se and direct < s2[site].mean()  # the prior moved mu/mu0 down, the posterior too

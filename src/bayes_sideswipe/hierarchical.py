@@ -50,6 +50,19 @@ Choices, stated:
   measured post-impact velocities in Appendix 2 and are copied from the
   method-of-moments fit (:func:`bayes_sideswipe.priors.fit_group_priors`).
 
+Added tests (``priors update``, :mod:`bayes_sideswipe.prior_update`)
+--------------------------------------------------------------------
+:func:`prepare_tests` adds them: barrier tests with ``d, phi, Gamma`` and
+measured ``Vx, Vy, Omega`` join the likelihood above; a test known only by
+its fitted ``e, mu_frac`` (every vehicle-to-vehicle test) enters as
+``(e, mu_frac)_reported ~ Normal((e_i, mu_i), FITTED_SD)`` about latent
+``e_i, mu_i`` drawn from its group's population. With any vehicle test the
+two vehicle groups (and the 9 Part 2 tests, by their printed values) join the
+model: four groups pooled to one shared mean. Without added tests the model,
+its draws and the written file are exactly those of v2.
+:func:`influence` gives each test's leave-its-population-factor-out shift of
+its group's predictive means (PSIS).
+
 Everything runs in float64; draws are bit-for-bit reproducible for a seed
 and sampler settings (``chain_method="sequential"``).
 """
@@ -235,6 +248,36 @@ def prepare_tests(df=None, added=None, outlier_rule="none"):
     if n_groups == 4:
         fitted = pd.concat([base_vehicle_tests()[fitted.columns], fitted], ignore_index=True)
     return rows, (fitted if len(fitted) else None), excluded, n_groups
+
+
+def simulate_barrier_tests(n, seed, *, e=(0.13, 8.0), mu_frac=(0.70, 30.0), group="sideswipe", prefix="SYN"):
+    """``n`` synthetic barrier tests as test-record rows (dicts of SI strings), for checks and benchmarks.
+
+    ``e`` and ``mu_frac`` ~ Beta(mean, concentration); k ~ N(1.4, 0.12) m
+    clipped to [1.0, 1.9]; geometry (v0, d, phi, Gamma) of a random Appendix 2
+    Part 1 test of ``group``; ``Vx, Vy, Omega`` from :func:`post_velocity`
+    plus Normal noise of the model's :data:`SIGMA`. NumPy RNG seeded by ``seed``.
+    """
+    import jax
+    import numpy as np
+    import numpyro
+
+    from .database import load_barrier_tests
+
+    numpyro.enable_x64()
+    rng = np.random.default_rng(seed)
+    base = load_barrier_tests()
+    base = base[(base["group"] == group) & ~base["outlier"].astype(bool)].reset_index(drop=True)
+    geo = base.iloc[rng.integers(0, len(base), n)]
+    e_i = rng.beta(e[0] * e[1], (1 - e[0]) * e[1], n)
+    mu_i = rng.beta(mu_frac[0] * mu_frac[1], (1 - mu_frac[0]) * mu_frac[1], n)
+    k = np.clip(rng.normal(1.4, 0.12, n), 1.0, 1.9)
+    cols = [np.asarray(geo[c], dtype=np.float64) for c in ("v0", "d", "phi", "gamma")]
+    out = np.asarray(jax.vmap(post_velocity)(*cols, e_i, mu_i, k)) + rng.normal(size=(n, 3)) * np.asarray(SIGMA)
+    return [{"test_id": f"{prefix}{seed}-{i:03d}", "vehicle_label": "a", "configuration": "barrier", "group": group,
+             **{c: repr(float(v[i])) for c, v in zip(("v0", "d", "phi", "gamma"), cols)},
+             "vx_post": repr(float(out[i, 0])), "vy_post": repr(float(out[i, 1])), "omega_post": repr(float(out[i, 2]))}
+            for i in range(n)]
 
 
 def model_data(rows, fitted=None, *, n_groups=2, fitted_sd=FITTED_SD):
