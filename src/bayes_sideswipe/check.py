@@ -133,7 +133,11 @@ def _sampler(effects, settings, n):
 
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n)
     if key not in _SAMPLERS:
-        kernel = NUTS(functools.partial(model, effects=effects), target_accept_prob=settings.target_accept)
+        # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
+        # centre): one dense mass-matrix block for them mixes where a diagonal one gave R-hat 1.02.
+        sites = tuple(f"{x.name}.{p.name}" for x in effects for p in x.params)
+        kernel = NUTS(functools.partial(model, effects=effects), target_accept_prob=settings.target_accept,
+                      dense_mass=[sites + ("phi_z",)] if sites else False)
         _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws,
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
                               jit_model_args=True)

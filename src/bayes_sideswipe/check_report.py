@@ -190,14 +190,15 @@ def _figures(report, out):
 
     # residuals by channel, base vs final
     fig, ax = plt.subplots(figsize=(10, 3.8))
+    shown = [j for j in range(len(I.CHANNELS)) if (arrays["mask"][:, j] > 0).any()]
     for shift, (label, f) in zip((-0.15, 0.15), (("base", fits["base"]), ("final", fits["final"]))):
-        for j in range(len(I.CHANNELS)):
+        for pos, j in enumerate(shown):
             z = f.z_loo[:, j]
             z = z[np.isfinite(z)]
-            ax.scatter(np.full(len(z), j + shift), z, s=8, color="C0" if label == "base" else "C1",
-                       label=label if j == 0 else None)
+            ax.scatter(np.full(len(z), pos + shift), z, s=8, color="C0" if label == "base" else "C1",
+                       label=label if pos == 0 else None)
     ax.axhspan(-2, 2, color="0.92", zorder=0)
-    ax.set_xticks(range(len(I.CHANNELS)), I.CHANNELS, rotation=20, fontsize=8)
+    ax.set_xticks(range(len(shown)), [I.CHANNELS[j] for j in shown], rotation=20, fontsize=8)
     ax.set(ylabel="standardised LOO residual", title="Where the model fails: residuals by channel")
     ax.legend(fontsize=8)
     fig.tight_layout()
