@@ -24,6 +24,9 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
 
+ATTEMPTS = ("run 1 (may compile)", "run 2 (warm cache)", "run 3", "run 4")
+
+
 def _report(label, seconds, result):
     d = result["diagnostics"]
     print(f"{label}: {seconds:.1f} s; divergences {d['divergences']}, max R-hat (all sites) {d['max_r_hat']:.4f}, "
@@ -42,14 +45,17 @@ def main(argv=None):
     parser.add_argument("--draws", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--chain-method", default="sequential", choices=("sequential", "parallel", "vectorized"))
-    parser.add_argument("--devices", type=int, default=os.cpu_count() or 1, help="host devices for 'parallel'")
+    parser.add_argument("--devices", type=int, default=None,
+                        help="host devices for 'parallel' (default: one per chain; fewer makes numpyro run sequentially)")
+    parser.add_argument("--target-accept", type=float, default=0.9)
+    parser.add_argument("--runs", type=int, default=2, help="runs per command: the first may compile (default 2)")
     parser.add_argument("--skip-fit", action="store_true")
     parser.add_argument("--skip-update", action="store_true")
     args = parser.parse_args(argv)
     if args.chain_method == "parallel":
         import numpyro
 
-        numpyro.set_host_device_count(args.devices)  # must precede every JAX computation
+        numpyro.set_host_device_count(args.devices or args.chains)  # must precede every JAX computation
 
     import csv
     import shutil
@@ -60,12 +66,12 @@ def main(argv=None):
     from bayes_sideswipe.priors import REPO_PRIORS_DIR
 
     settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                          chain_method=args.chain_method)
+                          chain_method=args.chain_method, target_accept=args.target_accept)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus; settings: {settings}")
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
         if not args.skip_fit:
-            for attempt in ("first fit (may compile)", "warm fit"):
+            for attempt in ATTEMPTS[: args.runs]:
                 t0 = time.perf_counter()
                 result = H.fit(settings=settings)
                 H.write_prior_file(result, scratch / "fit.yaml")
@@ -77,8 +83,8 @@ def main(argv=None):
                 writer = csv.DictWriter(f, list(rows[0]))
                 writer.writeheader()
                 writer.writerows(rows)
-            for attempt in ("first update (may compile)", "warm update"):
-                folder = scratch / attempt.split()[0]
+            for i, attempt in enumerate(ATTEMPTS[: args.runs]):
+                folder = scratch / f"update{i}"
                 folder.mkdir()
                 for name in ("iihs-appendix2-v1.yaml", "iihs-hierarchical-v2.yaml"):
                     shutil.copy(REPO_PRIORS_DIR / name, folder / name)

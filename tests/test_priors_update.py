@@ -334,3 +334,61 @@ def test_reconstruction_moves_exactly_as_the_prior(shifted):
         assert abs(direct - reweighted) < 3 * se, (site, direct, reweighted, se)
         if site == "mu_frac":
             assert moved > 3 * se and direct < s2[site].mean()  # the prior moved mu/mu0 down, the posterior too
+
+
+# --------------------------------------------------------------------------
+# how added rows enter the model (no sampling)
+
+
+def _records(tmp_path, rows, columns=COLUMNS):
+    from bayes_sideswipe.records import read_test_records
+
+    return read_test_records(write_csv(tmp_path / "rows.csv", rows, columns))
+
+
+FITTED_ROWS = [
+    # a barrier test known only by its fitted values (the schema still wants a measurement set)
+    {"test_id": "FIT-1", "vehicle_label": "a", "configuration": "barrier", "group": "non_sideswipe", "v0": "17.9",
+     "e": "0.1", "mu_frac": "0.97", "dv_reported": "16", "omega": "3"},
+    {"test_id": "VV-1", "vehicle_label": "a", "configuration": "vehicle", "group": "sideswipe", "v0": "15",
+     "e": "0.05", "mu_frac": "0.88", "dv_reported": "9", "omega": "1"},
+    {"test_id": "VV-1", "vehicle_label": "b", "configuration": "vehicle", "group": "sideswipe", "v0": "14",
+     "e": "0.05", "mu_frac": "0.88", "dv_reported": "8", "omega": "1.5"},
+]
+
+
+def test_rows_enter_by_measurements_or_fitted_values(tmp_path):
+    records = _records(tmp_path, synthetic_rows(2, 3) + FITTED_ROWS)
+    measured, fitted = H.split_added_tests(records, "rows.csv")
+    assert list(measured["test_id"]) == ["SYN3-000", "SYN3-001"]
+    assert list(fitted["test_id"]) == ["FIT-1", "VV-1"]  # one value per vehicle-to-vehicle test
+    assert list(fitted["fit_group"]) == [H.FIT_GROUPS.index("non_sideswipe"), H.FIT_GROUPS.index("vehicle_sideswipe")]
+    rows, fitted_all, excluded, n_groups = H.prepare_tests(added=records)
+    assert n_groups == 4 and len(rows) == 43 and excluded == []
+    assert len(fitted_all) == 9 + 2  # the 9 Part 2 tests join through their printed e, mu/mu0
+    data = H.model_data(rows, fitted_all, n_groups=4)
+    assert data["fit_obs"].shape == (11, 2) and data["n_groups"] == 4
+
+
+def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
+    import jax
+    import numpyro
+    from numpyro.infer.util import initialize_model
+
+    numpyro.enable_x64()
+    rows, fitted, _, n_groups = H.prepare_tests(added=_records(tmp_path, synthetic_rows(2, 3) + FITTED_ROWS))
+    data = H.model_data(rows, fitted, n_groups=n_groups)
+    info = initialize_model(jax.random.PRNGKey(0), H.model, model_args=(data,))
+    assert np.isfinite(float(info.potential_fn(info.param_info.z)))
+    assert info.param_info.z["e_fitted"].shape == (11,) and info.param_info.z["e_zg"].shape == (4,)
+
+
+def test_vehicle_rows_must_agree_and_rows_must_be_usable(tmp_path):
+    bad = [FITTED_ROWS[1], {**FITTED_ROWS[2], "mu_frac": "0.8"},
+           {"test_id": "B-1", "vehicle_label": "a", "configuration": "barrier", "group": "sideswipe", "v0": "17",
+            "dv_reported": "16", "omega": "3"}]
+    with pytest.raises(RecordError) as error:
+        H.split_added_tests(_records(tmp_path, bad), "rows.csv")
+    text = str(error.value)
+    assert "rows.csv, data row 2 (test_id 'VV-1'), column 'mu_frac': 0.8 differs from vehicle 'a'" in text
+    assert "rows.csv, data row 3 (test_id 'B-1'), column 'd': missing d, phi, gamma" in text

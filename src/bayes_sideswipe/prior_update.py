@@ -312,7 +312,7 @@ def show_text(document, previous=None):
         for g in document["groups"]:
             added = sorted(set(document["groups"][g]["tests"]) - set(previous["groups"][g]["tests"]))
             if added:
-                lines.append(f"{g}: {len(added)} test(s) new since {previous['name']}: {', '.join(added)}")
+                lines.append(f"{g}: {len(added)} test(s) new since {previous['name']}: {_listed(added)}")
     influence = {g: v["influence"] for g, v in document["groups"].items() if "influence" in v}
     if influence:
         lines += ["", "Tests that moved each group's predictive mean most (PSIS leave-one-test-out; shift = with - "
@@ -320,7 +320,8 @@ def show_text(document, previous=None):
         for g, rows in influence.items():
             lines.append(f"  {g}:")
             lines += [f"    {r['test']:<12} e {r['e_mean_shift']:+.4f}  mu_frac {r['mu_frac_mean_shift']:+.4f}  "
-                      f"k {r['pareto_k']:.2f}" for r in rows[:5]]
+                      f"k {r['pareto_k']:.2f}{'  (k > 0.7: unreliable)' if r['pareto_k'] > 0.7 else ''}"
+                      for r in rows[:5]]
     else:
         lines += ["", "(no per-test influence stored in this file: written before priors update)"]
     return "\n".join(lines) + "\n"
@@ -368,9 +369,20 @@ _PROVENANCE = ("prior_version", "name", "created", "package_version", "database_
                "fit_method", "outlier_rule", "excluded_tests", "settings", "diagnostics")
 
 
-def _short(value, width=70):
+def _short(value, width=70, start=0):
     text = str(value)
+    if start > 20:
+        text = "..." + text[start - 20:]
     return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _first_difference(a, b):
+    a, b = str(a), str(b)
+    return next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+
+
+def _listed(ids, most=10):
+    return ", ".join(ids[:most]) + (f" ... and {len(ids) - most} more" if len(ids) > most else "") if ids else "none"
 
 
 def diff_text(a, b, label_a="A", label_b="B"):
@@ -391,14 +403,15 @@ def diff_text(a, b, label_a="A", label_b="B"):
         ta, tb = a["groups"][g]["tests"], b["groups"][g]["tests"]
         added = [t for t in tb if t not in set(ta)]
         removed = [t for t in ta if t not in set(tb)]
-        lines.append(f"{g}: n {len(ta)} -> {len(tb)}; added: {', '.join(added) or 'none'}; "
-                     f"removed: {', '.join(removed) or 'none'}")
+        lines.append(f"{g}: n {len(ta)} -> {len(tb)}; added: {_listed(added)}; removed: {_listed(removed)}")
     lines += ["", "provenance (keys that differ):"]
     same = True
     for key in _PROVENANCE:
         if a.get(key) != b.get(key):
             same = False
-            lines.append(f"  {key}:\n    A: {_short(a.get(key, '(absent)'))}\n    B: {_short(b.get(key, '(absent)'))}")
+            va, vb = a.get(key, "(absent)"), b.get(key, "(absent)")
+            at = _first_difference(va, vb)
+            lines.append(f"  {key}:\n    A: {_short(va, start=at)}\n    B: {_short(vb, start=at)}")
     if same:
         lines.append("  none")
     return "\n".join(lines) + "\n"
