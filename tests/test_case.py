@@ -71,7 +71,7 @@ def problems_of(tmp_path, text, name="bad_case.yaml"):
         load_case(path)
     message = str(info.value)
     first, *lines = message.splitlines()
-    assert first.startswith(f"{path}: ") and "case-1.0" in first
+    assert first.startswith(f"{path}: ") and f"case-{CASE_SCHEMA_VERSION}" in first
     assert lines, message
     for line in lines:
         assert LINE.match(line), line
@@ -263,7 +263,7 @@ def test_missing_schema_version(tmp_path):
     message = problems_of(tmp_path, edit('schema_version: "1.0"\n', ""))
     assert "schema_version: missing required key 'schema_version'" in message
     message = problems_of(tmp_path, edit('schema_version: "1.0"', 'schema_version: "2.0"'))
-    assert "schema_version: got '2.0'; expected one of '1.0'" in message
+    assert "schema_version: got '2.0'; expected one of '1.0', '1.1'" in message
 
 
 def test_wrong_type(tmp_path):
@@ -438,7 +438,7 @@ def test_all_problems_reported_together(tmp_path):
     text = edit('heading: "0 deg"', "heading: 0", text)
     text = edit("vehicle: truck", "vehicle: nobody", text)
     message = problems_of(tmp_path, text)
-    assert message.splitlines()[0].endswith("3 problems in case file (schema case-1.0, see docs/case-files.md):")
+    assert message.splitlines()[0].endswith(f"3 problems in case file (schema case-{CASE_SCHEMA_VERSION}, see docs/case-files.md):")
     # schema problems first, then meaning
     assert message.index("vehicles[1].heading") < message.index("vehicles[0].mass")
     assert "evidence[1].vehicle" in message
@@ -460,7 +460,7 @@ def test_yaml_errors(tmp_path):
 
 
 def test_schema_shipped_and_strict():
-    text = resources.files("bayes_sideswipe").joinpath("schemas", "case-1.0.json").read_text("utf-8")
+    text = resources.files("bayes_sideswipe").joinpath("schemas", f"case-{CASE_SCHEMA_VERSION}.json").read_text("utf-8")
     spec = json.loads(text)
     assert spec == schema() and spec["x-version"] == CASE_SCHEMA_VERSION
 
@@ -513,3 +513,62 @@ def test_docs_example_loads(tmp_path):
     assert blocks
     case = load_case(write(tmp_path, blocks[0], "docs_example.yaml"))
     assert case.vehicles
+
+
+# --------------------------------------------------------------------------
+# collision.effects (schema 1.1)
+
+EFFECTS_YAML = """  effects:
+    - effect: tire_impulse
+      params:
+        - {name: tau, mean: 0.5, sd: 0.1}
+    - effect: contact_moment
+      params:
+        - {name: lam, value: 0.05}
+"""
+
+
+def _with_effects(text, effects=EFFECTS_YAML, version="1.1"):
+    text = text.replace('schema_version: "1.0"', f'schema_version: "{version}"')
+    return text.replace("collision:\n", "collision:\n" + effects, 1)
+
+
+def test_case_effects_are_loaded_with_their_settings(tmp_path):
+    case = load_case(write(tmp_path, _with_effects(GOOD)))
+    tire, moment = case.collision.effects
+    assert tire.effect == "tire_impulse" and tire.normal == (("tau", 0.5, 0.1),) and tire.fixed == ()
+    assert moment.fixed == (("lam", 0.05),)
+    assert resolve(case)["collision"]["effects"][1] == {"effect": "contact_moment",
+                                                        "params": [{"name": "lam", "value": 0.05}]}
+
+
+def test_effect_file_is_read_from_the_case_folder(tmp_path):
+    (tmp_path / "push.py").write_text(
+        "import numpyro.distributions as dist\n"
+        "from bayes_sideswipe import pim\nfrom bayes_sideswipe.effects import Param\n"
+        "class Push:\n    name, stage = 'push', 'impulse'\n"
+        "    params = (Param('p', 'N s', dist.Normal(0.0, 1.0), 0.0, -10.0, 10.0),)\n"
+        "    def apply(self, c, p):\n        return pim.ExtraImpulse(0 * c.normal, 0.0 * p['p'], 0 * c.normal, 0.0 * p['p'])\n"
+        "EFFECT = Push()\n")
+    case = load_case(write(tmp_path, _with_effects(GOOD, "  effects:\n    - effect: push.py\n")))
+    assert case.collision.effects[0].effect == str((tmp_path / "push.py").resolve())
+
+
+@pytest.mark.parametrize("effects, where, expected", [
+    ("  effects:\n    - effect: marker_offset\n", "collision.effects[0].effect", "impulse- or motion-stage"),
+    ("  effects:\n    - effect: nope.py\n", "collision.effects[0].effect", ".py file defining one EFFECT"),
+    ("  effects:\n    - effect: tire_impulse\n      params:\n        - {name: tao, value: 1}\n",
+     "collision.effects[0].params[0].name", "one of ['tau']"),
+    ("  effects:\n    - effect: tire_impulse\n      params:\n        - {name: tau, value: -1}\n",
+     "collision.effects[0].params[0]", "within [0.0, 5.0] m/s"),
+    ("  effects:\n    - effect: tire_impulse\n      params:\n        - {name: tau, value: 1, mean: 1, sd: 1}\n",
+     "collision.effects[0].params[0]", "either value, or mean and sd"),
+])
+def test_bad_effects_name_the_key(tmp_path, effects, where, expected):
+    message = problems_of(tmp_path, _with_effects(GOOD, effects))
+    assert "collision.effects" in message and where in message and expected in message, message
+
+
+def test_effects_need_schema_1_1(tmp_path):
+    message = problems_of(tmp_path, _with_effects(GOOD, version="1.0"))
+    assert "schema_version" in message and "new in schema 1.1" in message

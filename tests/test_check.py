@@ -133,3 +133,19 @@ def test_same_seed_same_numbers(candidates):
     b = C.fit(data, (), settings)
     np.testing.assert_array_equal(a.samples["e"], b.samples["e"])
     assert a.elpd == b.elpd
+
+
+def test_check_command_end_to_end(tmp_path, capsys):
+    from bayes_sideswipe.cli import main
+
+    csv = tmp_path / "hidden.csv"
+    assert main(["synthetic", "--out", str(csv), "--hidden", "marker_offset:dx=0.35,dy=0.25", "--seed", "7"]) == 0
+    out = tmp_path / "out"
+    code = main(["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset", "--out", str(out),
+                 "--max-effects", "1", "--no-progress", "--history", str(tmp_path / "h.json")])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "CONCLUSION: marker_offset" in text
+    assert {p.name for p in out.iterdir()} >= {"check.json", "tests_base.csv", "tests_final.csv", "calibration.png",
+                                               "residuals_vs_covariates.png", "residuals_by_channel.png",
+                                               "error_history.png"}

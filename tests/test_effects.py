@@ -132,3 +132,18 @@ def test_synthetic_records_validate_and_round_trip(tmp_path):
     assert truth["effects"] == {"tire_impulse": {"tau": 1.0}}
     video, _ = synthetic.generate(4, level="video", seed=3)
     assert I.present_instruments(I.records_to_arrays(video))[0] == ["video"]
+
+
+def test_check_cli_refuses_bad_input_before_fitting(tmp_path, capsys):
+    from bayes_sideswipe.cli import main
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("test_id,configuration,v0\nT1,barrier,17.9\n")
+    assert main(["check", "--tests", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "post-impact measurements" in err
+    assert main(["check", "--effects", "tyre", "--out", str(tmp_path / "o")]) == 2
+    assert "unknown effect 'tyre'" in capsys.readouterr().err
+    assert main(["synthetic", "--out", str(tmp_path / "s.csv"), "--hidden", "tire_impulse:tua=1"]) == 2
+    assert "unknown parameter 'tua'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "s.csv").exists()

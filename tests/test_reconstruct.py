@@ -75,3 +75,38 @@ def test_simulation_based_calibration_reduced():
     assert 5 <= cov[0.5] * n <= 19, cov
     assert cov[0.9] * n >= 17, cov
     assert cal.rank_uniformity_p() > 0.001
+
+
+def _with_effect(tmp_path, params_yaml):
+    text = open("cases/cf11002.yaml").read().replace('schema_version: "1.0"', 'schema_version: "1.1"')
+    text = text.replace("collision:\n", "collision:\n  effects:\n    - effect: tire_impulse\n" + params_yaml, 1)
+    path = tmp_path / "cf11002_tire.yaml"
+    path.write_text(text)
+    return load_case(path)
+
+
+def test_case_effect_enters_the_physics_exactly(tmp_path):
+    """A fixed tire-ground impulse tau adds -tau to the barrier test's longitudinal ΔV and nothing else."""
+    base = load_case("cases/cf11002.yaml")
+    tire = _with_effect(tmp_path, "      params:\n        - {name: tau, value: 0.7}\n")
+    args = ([17.86], 0.0, 0.85, np.radians(74.63))
+    p0, _ = inference.predict_evidence(base, *args)
+    p1, _ = inference.predict_evidence(tire, *args)
+    kinds = [e.kind for e in base.evidence]
+    diff = dict(zip(kinds, np.asarray(p1) - np.asarray(p0)))
+    assert diff["delta_v_long"] == pytest.approx(-0.7, rel=1e-9)
+    assert diff["delta_v_lat"] == pytest.approx(0.0, abs=1e-12) and diff["yaw_rate"] == pytest.approx(0.0, abs=1e-12)
+    assert inference.effect_sites(tire) == []  # fixed: nothing to sample
+
+
+@pytest.mark.slow
+def test_sampled_effect_parameter_is_reported_and_diagnosed(tmp_path):
+    case = small(_with_effect(tmp_path, "      params:\n        - {name: tau, mean: 0.5, sd: 0.1}\n"))
+    rec = reconstruct(case, progress=False)
+    site = "effect_tire_impulse_tau"
+    assert site in rec.summary["diagnostics"]["rhat"]
+    eff = rec.summary["effects"]
+    assert eff["selected"] == ["tire_impulse"]
+    # The evidence cannot tell tau from speed: its posterior stays near its prior N(0.5, 0.1).
+    assert abs(eff["parameters"][site]["posterior"]["median"] - 0.5) < 0.05
+    assert abs(rec.prior_draws[site].mean() - 0.5) < 0.01

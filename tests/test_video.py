@@ -16,6 +16,7 @@ import pytest
 
 from bayes_sideswipe import video
 from bayes_sideswipe.errors import RecordError
+from bayes_sideswipe.records import SCHEMA_VERSION
 from bayes_sideswipe.records import read_test_records, validate_records
 
 DEG = math.pi / 180
@@ -385,7 +386,7 @@ def test_record_is_a_valid_one_row_test_record_written_atomically(tmp_path):
     src = write_csv(tmp_path, track, "CF-synth.csv")
     a = video.analyse_video(src, options_of(track, test_id="CF-synth"))
     record = video.to_record(a)
-    assert len(record) == 1 and record.attrs["schema_version"] == "1.0"
+    assert len(record) == 1 and record.attrs["schema_version"] == SCHEMA_VERSION
     validate_records(record)  # straight into a prior update
     out = tmp_path / "records" / "cf.csv"
     out.parent.mkdir()

@@ -16,7 +16,7 @@ commented examples.
 Validation runs twice, as pyhf and cabinetry do, and all problems of both
 stages are raised together as one :class:`~bayes_sideswipe.errors.RecordError`:
 
-1. *schema*: the JSON Schema ``schemas/case-1.0.json`` shipped in the
+1. *schema*: the JSON Schema ``schemas/case-1.1.json`` shipped in the
    package (unknown keys refused with the closest known ones, required keys,
    types), plus the alternatives JSON Schema would state only with unreadable
    ``oneOf`` errors (one way of giving the yaw inertia; a speed either
@@ -52,10 +52,10 @@ from functools import lru_cache
 from pathlib import Path
 
 from ._schema import load_versioned_schema
-from .errors import RecordError
+from .errors import InputError, RecordError
 from .units import DEG, KMH, SI_UNITS, registry, to_si
 
-CASE_SCHEMA_VERSION = "1.0"
+CASE_SCHEMA_VERSION = "1.1"
 """Version of the case-file schema implemented here."""
 
 _SCHEMA_FILE = f"case-{CASE_SCHEMA_VERSION}.json"
@@ -173,6 +173,16 @@ class CollisionSpec:
     e_bounds: tuple[float, float] = DEFAULT_E_BOUNDS
     mu_frac_bounds: tuple[float, float] = DEFAULT_MU_FRAC_BOUNDS
     gamma_bounds: tuple[float, float] = DEFAULT_GAMMA_BOUNDS  # rad, *test frame* (gamma_to_global)
+    effects: tuple = ()  # EffectSpec, in the order they compose
+
+
+@dataclass(frozen=True)
+class EffectSpec:
+    """A physical effect added to PIM (bayes_sideswipe.effects) and how its parameters are set."""
+
+    effect: str  # built-in name, or absolute path of a .py effect file
+    fixed: tuple = ()  # ((name, value), ...), SI
+    normal: tuple = ()  # ((name, mean, sd), ...): Normal prior truncated to the parameter's bounds
 
 
 @dataclass(frozen=True)
@@ -308,6 +318,9 @@ def resolve(case):
         "collision": {
             "prior_group": c.prior_group,
             "priors": {"file": c.priors_file, "version": c.priors_version},
+            "effects": [{"effect": x.effect,
+                         "params": [{"name": n, "value": v} for n, v in x.fixed]
+                         + [{"name": n, "mean": m, "sd": sd} for n, m, sd in x.normal]} for x in c.effects],
             "bounds": {
                 "e": bounds(c.e_bounds, "dimensionless"),
                 "mu_frac": bounds(c.mu_frac_bounds, "dimensionless"),
@@ -674,7 +687,7 @@ class _Checker:
             op = {"minimum": ">=", "exclusiveMinimum": ">", "maximum": "<=", "exclusiveMaximum": "<"}[kind]
             self.add("meaning", where, f"got {value!r}", f"{parts[-1]} {op} {error.validator_value}")
         else:  # not reached by schema 1.0; kept so that no error is ever lost
-            self.add("schema", where, error.message, "what the schema case-1.0 allows")
+            self.add("schema", where, error.message, f"what the schema case-{CASE_SCHEMA_VERSION} allows")
 
     @staticmethod
     def _describe(prop, spec):
@@ -742,6 +755,10 @@ class _Checker:
         names = self._names(data)
         self._configuration(configuration, data, vehicles)
         collision = self._collision(data.get("collision"), configuration)
+        raw_collision = data.get("collision") if isinstance(data.get("collision"), dict) else {}
+        if raw_collision.get("effects") and data.get("schema_version") == "1.0":
+            self.add("meaning", "schema_version", "got '1.0' with collision.effects",
+                     "'1.1' (collision.effects is new in schema 1.1)")
         evidence = self._evidence(data, names, vehicles)
         sampler = self._sampler(data.get("sampler"))
         if self.problems:
@@ -882,9 +899,63 @@ class _Checker:
         e = self._bounds(bounds, "e", "dimensionless", DEFAULT_E_BOUNDS)
         mu_frac = self._bounds(bounds, "mu_frac", "dimensionless", DEFAULT_MU_FRAC_BOUNDS)
         gamma = self._bounds(bounds, "gamma", "angle", DEFAULT_GAMMA_BOUNDS)
-        if not isinstance(group, str) or None in (e, mu_frac, gamma):
+        effects = self._effects(raw.get("effects"))
+        if not isinstance(group, str) or None in (e, mu_frac, gamma) or effects is None:
             return None
-        return CollisionSpec(group, priors_file, version, e, mu_frac, gamma)
+        return CollisionSpec(group, priors_file, version, e, mu_frac, gamma, effects)
+
+    def _effects(self, raw):
+        """Effects of a case: each loadable, not a measurement-stage effect, parameters known and in bounds."""
+        if not isinstance(raw, list) or not raw:
+            return ()
+        from .effects import BUILTIN, load_effects
+
+        out, ok = [], True
+        for i, item in enumerate(raw):
+            where = f"collision.effects[{i}]"
+            if not isinstance(item, dict) or not isinstance(item.get("effect"), str):
+                return None  # reported by the schema stage
+            spec = item["effect"]
+            if spec not in BUILTIN:
+                path = Path(spec.partition(":")[0]).expanduser()
+                path = path if path.is_absolute() else self.folder / path
+                spec = str(path.resolve()) + (":" + spec.partition(":")[2] if ":" in spec else "")
+            try:
+                (effect,) = load_effects([spec])
+            except (InputError, ValueError) as exc:
+                self.add("meaning", f"{where}.effect", f"got {item['effect']!r}: {exc}",
+                         f"one of {sorted(BUILTIN)} or a .py file defining one EFFECT")
+                ok = False
+                continue
+            if effect.stage == "measurement":
+                self.add("meaning", f"{where}.effect", f"{effect.name!r} is a measurement-stage effect",
+                         "an impulse- or motion-stage effect (a measurement effect describes a test instrument)")
+                ok = False
+                continue
+            known = {p.name: p for p in effect.params}
+            fixed, normal = [], []
+            for j, par in enumerate(item.get("params") or []):
+                at = f"{where}.params[{j}]"
+                name = par.get("name") if isinstance(par, dict) else None
+                if name not in known:
+                    self.add("meaning", f"{at}.name", f"got {name!r}", f"one of {sorted(known)} (effect {effect.name!r})")
+                    ok = False
+                    continue
+                p = known[name]
+                has_value, has_normal = "value" in par, "mean" in par or "sd" in par
+                if has_value == has_normal or (has_normal and not ("mean" in par and "sd" in par)):
+                    self.add("meaning", at, f"got keys {sorted(par)}", "either value, or mean and sd")
+                    ok = False
+                    continue
+                centre = par["value"] if has_value else par["mean"]
+                if not (p.low <= centre <= p.high):
+                    self.add("meaning", at, f"{name} = {centre!r} {p.unit}", f"within [{p.low}, {p.high}] {p.unit}")
+                    ok = False
+                    continue
+                (fixed.append((name, float(par["value"]))) if has_value
+                 else normal.append((name, float(par["mean"]), float(par["sd"]))))
+            out.append(EffectSpec(spec, tuple(fixed), tuple(normal)))
+        return tuple(out) if ok else None
 
     def _bounds(self, bounds, key, kind, default):
         where = f"collision.bounds.{key}"

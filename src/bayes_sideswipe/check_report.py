@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from . import instruments as I
 from ._io import save_figure_atomic, write_text_atomic
 
 COVARIATES = (("overlap", "overlap", 1.0), ("v0", "v0 [km/h]", 3.6), ("mass", "mass [kg]", 1.0),
@@ -22,6 +21,8 @@ CATEGORIES = ("barrier_type", "vehicle_type", "group")
 
 def tests_table(report, which="base"):
     """One row per (test, measured channel): measured, 90 % predictive, standardised LOO residual, p-values."""
+    from . import instruments as I
+
     import pandas as pd
 
     fit_, meta = report["_fits"][which], report["_meta"]
@@ -125,6 +126,8 @@ def format_check(report):
 
 
 def _figures(report, out):
+    from . import instruments as I
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -261,22 +264,20 @@ def append_history(path, report):
 
 
 def add_cli_arguments(p):
-    from .check import Settings
-
-    d = Settings()
+    # No package imports here: `bayes-sideswipe --help` must not pay for JAX (defaults: check.Settings).
     p.add_argument("--tests", help="test-record CSV (schema 1.1); default: the shipped IIHS barrier tests (Appendix 2)")
     p.add_argument("--effects", default="tire_impulse,contact_moment,marker_offset",
                    help="comma-separated candidate effects: built-in names and/or paths to .py effect files "
                         "(default: the three built-ins)")
     p.add_argument("--out", help="output folder (default: out/check/<tests file name>)")
     p.add_argument("--history", help="JSON error-history file to append this run's model versions to")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--chains", type=int, default=d.chains)
-    p.add_argument("--warmup", type=int, default=d.warmup)
-    p.add_argument("--draws", type=int, default=d.draws)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chains", type=int, help="default 4")
+    p.add_argument("--warmup", type=int, help="default 500")
+    p.add_argument("--draws", type=int, help="default 500")
     p.add_argument("--phi-prior-sd", type=float, default=0.0,
                    help="deg; sd of phi around a record's non-measured phi (0: fixed, as the paper's fitted values)")
-    p.add_argument("--max-effects", type=int, default=d.max_effects, help="forward-selection steps")
+    p.add_argument("--max-effects", type=int, help="forward-selection steps (default 2)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)
@@ -297,8 +298,8 @@ def run_cli(args):
         from .database import load_barrier_tests
 
         records, source = load_barrier_tests(), "shipped IIHS barrier tests (Appendix 2, Part 1)"
-    settings = Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                        phi_prior_sd=math.radians(args.phi_prior_sd), max_effects=args.max_effects)
+    given = {k: getattr(args, k) for k in ("chains", "warmup", "draws", "max_effects") if getattr(args, k) is not None}
+    settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), **given)
     report = run_check(records, candidates, settings, source=source, progress=not args.no_progress,
                        log=lambda m: print(m, file=sys.stderr))
     print(format_check(report))

@@ -74,6 +74,14 @@ def format_summary(summary):
         lines.append(f"  {name:<8} posterior {post['median']:7.3f} [{post['eti90'][0]:.3f}, {post['eti90'][1]:.3f}]"
                      f"   prior {prior['median']:7.3f} [{prior['eti90'][0]:.3f}, {prior['eti90'][1]:.3f}]"
                      f"   least squares {p['least_squares']:.3f} {p['unit']}")
+    eff = summary.get("effects") or {}
+    if eff.get("selected"):
+        lines.append(f"  effects added to PIM: {', '.join(eff['selected'])}"
+                     + (f"; fixed {', '.join(f'{k} = {v:g}' for k, v in eff['fixed'].items())}" if eff["fixed"] else ""))
+        for site, p in eff["parameters"].items():
+            post, prior = p["posterior"], p["prior"]
+            lines.append(f"  {site:<8} posterior {post['median']:7.3f} [{post['eti90'][0]:.3f}, {post['eti90'][1]:.3f}]"
+                         f"   prior {prior['median']:7.3f} [{prior['eti90'][0]:.3f}, {prior['eti90'][1]:.3f}]")
     if summary["p_sideswipe"] is not None:
         lines.append(f"  P(sideswipe group | evidence) = {summary['p_sideswipe']:.3f}   "
                      f"P(mu/mu0 < 0.97) = {summary['p_mu_frac_below_0.97']:.3f}")

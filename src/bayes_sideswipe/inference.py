@@ -14,6 +14,7 @@ Also here: the paper's least-squares point estimate for the same case
 ("Example Reconstruction", Eq. 7), so both can be printed side by side.
 """
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -98,8 +99,74 @@ def _wrap(angle):
     return jnp.arctan2(jnp.sin(angle), jnp.cos(angle))
 
 
-def simulate(case, speeds, e, mu_frac, gamma_test):
-    """PIM outputs for the case with given speeds (m/s, one per vehicle) and parameters (pure)."""
+def effect_site(effect, param):
+    """numpyro site of a sampled effect parameter, e.g. ``effect_tire_impulse_tau``."""
+    return re.sub(r"\W+", "_", f"effect_{effect.name}_{param.name}")
+
+
+@functools.lru_cache(maxsize=32)
+def _load_case_effects(specs):
+    from .effects import load_effects
+
+    return load_effects([x.effect for x in specs])
+
+
+def case_effects(case):
+    """The case's effects and, per effect, each parameter's setting.
+
+    Returns ``(effects, settings)``; ``settings[i][name]`` is ``("fixed", value)``,
+    ``("normal", mean, sd)`` (truncated to the parameter's bounds) or
+    ``("prior", None)`` (the effect's own prior).
+    """
+    specs = case.collision.effects
+    effects = _load_case_effects(specs) if specs else ()
+    settings = []
+    for effect, spec in zip(effects, specs):
+        fixed, normal = dict(spec.fixed), {n: (m, sd) for n, m, sd in spec.normal}
+        settings.append({p.name: ("fixed", fixed[p.name]) if p.name in fixed else
+                         ("normal", *normal[p.name]) if p.name in normal else ("prior", None) for p in effect.params})
+    return effects, settings
+
+
+def effect_sites(case):
+    """Sites of the sampled (not fixed) effect parameters."""
+    effects, settings = case_effects(case)
+    return [effect_site(x, p) for x, st in zip(effects, settings) for p in x.params if st[p.name][0] != "fixed"]
+
+
+def effect_prior(param, setting):
+    import numpyro.distributions as dist
+
+    if setting[0] == "normal":
+        return dist.TruncatedNormal(setting[1], setting[2], low=param.low, high=param.high)
+    return param.prior
+
+
+def _prior_mean(param, setting):
+    if setting[0] == "fixed":
+        return setting[1]
+    if setting[0] == "normal":
+        return setting[1]
+    return float(param.prior.mean)
+
+
+def effect_params(case, values=None):
+    """Per-effect parameter dicts for PIM: sampled values from ``values`` (by site), else fixed / prior mean."""
+    effects, settings = case_effects(case)
+    values = values or {}
+    out = []
+    for x, st in zip(effects, settings):
+        out.append({p.name: values[effect_site(x, p)] if effect_site(x, p) in values else
+                    jnp.asarray(_prior_mean(p, st[p.name]), dtype=jnp.float64) for p in x.params})
+    return effects, tuple(out)
+
+
+def simulate(case, speeds, e, mu_frac, gamma_test, values=None):
+    """PIM outputs for the case with given speeds (m/s, one per vehicle) and parameters (pure).
+
+    ``values``: sampled effect parameters by site (:func:`effect_site`); the
+    case's fixed values, else the prior means, fill the rest.
+    """
     bodies = []
     for v, speed in zip(case.vehicles, speeds):
         direction = v.heading + v.travel_angle
@@ -108,15 +175,17 @@ def simulate(case, speeds, e, mu_frac, gamma_test):
     other = bodies[1] if len(bodies) == 2 else pim.Barrier()
     v1 = case.vehicles[0]
     gamma = v1.heading + np.sign(v1.phi) * gamma_test
-    return pim.impact(bodies[0], other, pim.Collision(e, gamma, mu_frac=mu_frac))
+    effects, params = effect_params(case, values)
+    return pim.impact(bodies[0], other, pim.Collision(e, gamma, mu_frac=mu_frac), effects=effects, effect_params=params)
 
 
-def predict_evidence(case, speeds, e, mu_frac, gamma_test, observed=None):
+def predict_evidence(case, speeds, e, mu_frac, gamma_test, observed=None, values=None):
     """Model value of every evidence item, in case order (angles aligned to ``observed``).
 
     Also returns whether the impact is admissible (compressive, dissipative).
+    ``values``: sampled effect parameters by site (see :func:`simulate`).
     """
-    res = simulate(case, speeds, e, mu_frac, gamma_test)
+    res = simulate(case, speeds, e, mu_frac, gamma_test, values)
     bodies = (res.body1, res.body2)
     observed = observed_values(case) if observed is None else observed
     out = []
@@ -171,13 +240,18 @@ def model(case, components, observed):
     e = numpyro.sample("e", dist.Uniform(*c.e_bounds))
     gamma = numpyro.sample("gamma", dist.Uniform(*c.gamma_bounds))
     mu_frac = numpyro.sample("mu_frac", dist.Uniform(*c.mu_frac_bounds)) if _samples_mu_frac(components) else 1.0
+    effects, settings = case_effects(case)
+    for x, st in zip(effects, settings):
+        for p in x.params:
+            if st[p.name][0] != "fixed":
+                values[effect_site(x, p)] = numpyro.sample(effect_site(x, p), effect_prior(p, st[p.name]))
     speeds = speeds_from(case, values)
     obs = observed
     sigma = np.array([item.sigma for item in case.evidence])
     log_prior = component_log_densities(components, e, mu_frac, gamma)
     preds, log_liks = [], []
     for comp in components:
-        pred, admissible = predict_evidence(case, speeds, e, mu_frac if comp.sideswipe else 1.0, gamma, obs)
+        pred, admissible = predict_evidence(case, speeds, e, mu_frac if comp.sideswipe else 1.0, gamma, obs, values)
         preds.append(pred)
         # Outside PIM's admissible set there is no physical solution: zero density.
         log_liks.append(jnp.where(admissible, dist.Normal(pred, sigma).log_prob(obs), -jnp.inf))
@@ -202,7 +276,7 @@ def _samples_mu_frac(components):
 
 def unknown_sites(case, components=None):
     sites = [site_name(v) for v in case.vehicles if v.speed.known is None] + ["e", "gamma"]
-    return sites + (["mu_frac"] if components is None or _samples_mu_frac(components) else [])
+    return sites + (["mu_frac"] if components is None or _samples_mu_frac(components) else []) + effect_sites(case)
 
 
 def enable_compilation_cache():
@@ -347,7 +421,8 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     """
     from scipy.optimize import minimize
 
-    sites = unknown_sites(case)
+    # Effect parameters stay at their fixed values or prior means: the paper's method has none.
+    sites = [s for s in unknown_sites(case) if s not in effect_sites(case)]
     c = case.collision
     box = dict(bounds or {"e": c.e_bounds, "mu_frac": c.mu_frac_bounds, "gamma": c.gamma_bounds})
     for v in case.vehicles:

@@ -61,6 +61,12 @@ def sample_prior(case, components, n, seed):
     for v in case.vehicles:
         if v.speed.known is None:
             draws[inference.site_name(v)] = rng.uniform(v.speed.prior_low, v.speed.prior_high, n)
+    effects, settings = inference.case_effects(case)
+    for i, (x, st) in enumerate(zip(effects, settings)):
+        for j, p in enumerate(x.params):
+            if st[p.name][0] != "fixed":
+                key = jax.random.PRNGKey(seed * 1000 + 10 * i + j)
+                draws[inference.effect_site(x, p)] = np.asarray(inference.effect_prior(p, st[p.name]).sample(key, (n,)))
     pred, ok = _batched_predict(case, draws)
     sigma = np.array([item.sigma for item in case.evidence])
     evidence = pred + rng.normal(size=pred.shape) * sigma
@@ -71,7 +77,7 @@ def sample_prior(case, components, n, seed):
 def _batched_predict(case, draws):
     def one(values):
         return inference.predict_evidence(case, inference.speeds_from(case, values),
-                                          values["e"], values["mu_frac"], values["gamma"])
+                                          values["e"], values["mu_frac"], values["gamma"], values=values)
 
     pred, ok = jax.jit(jax.vmap(one))({k: np.asarray(v) for k, v in draws.items()})
     return np.asarray(pred), np.asarray(ok)
@@ -161,6 +167,8 @@ def _summary(case, priors, components, diag, prior_checks, post_checks, sensitiv
                         "prior": _interval_summary(prior_samples[name], scale),
                         "least_squares": lsq.values[name] * scale,
                         "unit": "deg" if name == "gamma" else ""}
+    effects = {site: {"posterior": _interval_summary(post[site]), "prior": _interval_summary(prior_samples[site])}
+               for site in inference.effect_sites(case)}
     open_group = len(components) > 1
     sens = [{"vehicle": s.quantity, "component": s.component, "alpha": s.alpha,
              "median_kmh": s.median * MS_TO_KMH, "eti90_kmh": [x * MS_TO_KMH for x in s.interval90],
@@ -175,6 +183,9 @@ def _summary(case, priors, components, diag, prior_checks, post_checks, sensitiv
                     "target_accept": case.sampler.target_accept},
         "speeds": speeds,
         "collision": params,
+        "effects": {"selected": [x.name for x in inference.case_effects(case)[0]], "parameters": effects,
+                    "fixed": {f"{x.name}.{n}": v for x, spec in zip(inference.case_effects(case)[0], case.collision.effects)
+                              for n, v in spec.fixed}},
         "p_sideswipe": float(np.mean(post["p_sideswipe"])) if open_group else None,
         "p_mu_frac_below_0.97": float(np.mean(post["mu_frac"] < 0.97)),
         "evidence": [{"label": pc.label, "observed": pc.observed, "sigma": item.sigma, "sigma_source": item.sigma_source,
