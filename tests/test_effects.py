@@ -147,3 +147,15 @@ def test_check_cli_refuses_bad_input_before_fitting(tmp_path, capsys):
     assert main(["synthetic", "--out", str(tmp_path / "s.csv"), "--hidden", "tire_impulse:tua=1"]) == 2
     assert "unknown parameter 'tua'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists() and not (tmp_path / "s.csv").exists()
+
+
+def test_measured_d_becomes_latent_and_fitted_d_stays_fixed():
+    from bayes_sideswipe import check as C
+
+    records, _ = synthetic.generate(3, seed=4)
+    records = records.copy()
+    records.loc[0, "sigma_d"] = 0.05
+    data, _ = C.prepare(records)
+    np.testing.assert_array_equal(data["d_sd"], [0.05, 0.0, 0.0])
+    np.testing.assert_array_equal(data["d_nom"], records["d"])
+    assert np.all(data["phi_sd"] == C.PHI_MEASURED_PRIOR_SD)  # full level: phi measured

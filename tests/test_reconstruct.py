@@ -53,7 +53,8 @@ def test_same_case_and_seed_give_identical_numbers():
 def _components(case):
     from bayes_sideswipe.priors import load_priors
 
-    return inference.prior_components(load_priors(), case.collision)
+    return inference.prior_components(load_priors(case.collision.priors_file, case.collision.priors_version),
+                                      case.collision)
 
 
 def test_inconsistent_evidence_is_flagged_not_confident():

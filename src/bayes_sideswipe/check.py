@@ -49,7 +49,7 @@ class Settings:
     seed: int = 0
     chains: int = 4
     warmup: int = 500
-    draws: int = 500
+    draws: int = 750  # 500 left R-hat of mu/mu0 at 1.010-1.011 in some databases
     target_accept: float = 0.9
     phi_prior_sd: float = 0.0  # rad; sd of phi around a record's non-measured phi (0: fixed, the paper's fitted phi)
     priors_version: int = 1
@@ -77,8 +77,13 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     model_data = {
         "phys": I.physics_arrays(arrays),
         "obs": arrays["obs"], "sigma": arrays["sigma"], "mask": arrays["mask"],
-        "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][gidx],
+        # Non-sideswipe tests sit at mu = mu0 by definition (as in inference.model); their mu_frac
+        # site keeps the sideswipe prior as an unused pseudo-prior, so every test has the same sites.
+        "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
+        "sideswipe": gidx == 0,
         "phi_nom": arrays["phi"], "phi_sd": phi_sd,
+        # A measured d (sigma_d given) is latent around its measurement; otherwise the record's d is used.
+        "d_nom": arrays["d"], "d_sd": np.nan_to_num(arrays["sigma_d"]),
     }
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
     return model_data, meta
@@ -92,16 +97,22 @@ def _unpack(effects, flat):
     return tuple({p.name: flat[f"{x.name}.{p.name}"] for p in x.params} for x in effects)
 
 
-def predictions(phys, e, mu_frac, phi, k, effects, effect_params):
-    """(n_tests, n_channels) predictions; vmapped :func:`instruments.predict_vector`."""
+def predictions(phys, e, mu_frac, phi, k, d, effects, effect_params):
+    """(n_tests, n_channels) predictions; vmapped :func:`instruments.predict_vector` with the tests' ``d``."""
     import jax
 
     f = functools.partial(I.predict_vector, effects=effects)
-    return jax.vmap(lambda t, a, b, c, d: f(t, a, b, c, d, effect_params=effect_params))(phys, e, mu_frac, phi, k)
+    return jax.vmap(lambda t, a, b, c, kk, dd: f(dict(t, d=dd), a, b, c, kk, effect_params=effect_params))(
+        phys, e, mu_frac, phi, k, d)
 
 
 def local_params(z_phi, phi_nom, phi_sd):
     return phi_nom + phi_sd * z_phi
+
+
+def mu_used(mu_draws, data):
+    """The mu/mu0 each test uses: its draw if sideswipe, 1 (mu = mu0) if not."""
+    return np.where(data["sideswipe"][None], mu_draws, 1.0)
 
 
 def model(data, effects=()):
@@ -116,10 +127,13 @@ def model(data, effects=()):
     with numpyro.plate("tests", n):
         e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
         mu = numpyro.sample("mu_frac", dist.Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
+        mu = jnp.where(data["sideswipe"], mu, 1.0)
         z = numpyro.sample("phi_z", dist.Normal(0.0, 1.0))
         k = numpyro.sample("k", dist.TruncatedNormal(loc, sd, low=lo, high=hi))
+        zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
-    pred = predictions(data["phys"], e, mu, phi, k, effects, _unpack(effects, flat))
+    d = local_params(zd, data["d_nom"], data["d_sd"])
+    pred = predictions(data["phys"], e, mu, phi, k, d, effects, _unpack(effects, flat))
     ll = data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"])
     numpyro.factor("loglik", jnp.sum(ll))
 
@@ -191,10 +205,10 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
 def _predict_draws(effects):
     import jax
 
-    def one(phys, e, mu, phi, k, flat):
-        return predictions(phys, e, mu, phi, k, effects, _unpack(effects, flat))
+    def one(phys, e, mu, phi, k, d, flat):
+        return predictions(phys, e, mu, phi, k, d, effects, _unpack(effects, flat))
 
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, 0)))
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, 0, 0)))
 
 
 def criticise(data, effects, samples, diverging=0):
@@ -205,8 +219,10 @@ def criticise(data, effects, samples, diverging=0):
 
     flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
     phi = local_params(flat["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
+    d = local_params(flat["d_z"], data["d_nom"][None], data["d_sd"][None])
     eff = {f"{x.name}.{p.name}": flat[f"{x.name}.{p.name}"] for x in effects for p in x.params}
-    pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], flat["mu_frac"], phi, flat["k"], eff))
+    mu = mu_used(flat["mu_frac"], data)
+    pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
     zs = (obs[None] - pred) / sigma[None]
     ll_c = np.where(mask[None], -0.5 * zs**2 - np.log(sigma[None]) - 0.5 * math.log(2 * math.pi), 0.0)
@@ -234,7 +250,7 @@ def criticise(data, effects, samples, diverging=0):
     rep = pred + sigma[None] * rng.standard_normal(pred.shape)
     interval = np.stack([np.quantile(rep, 0.05, axis=0), np.quantile(rep, 0.95, axis=0)], -1)
     ppc_p[~mask] = np.nan
-    sites = [k for k in samples if k not in ("phi_z",)]
+    sites = [k for k in samples if k not in ("phi_z", "d_z")]
     summ = summary({k: samples[k] for k in sites}, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
@@ -324,20 +340,26 @@ def _point(fit_, data):
     """Posterior medians of the per-test parameters (natural scale) and effect parameters."""
     s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in fit_.samples.items()}
     phi = local_params(s["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
-    theta = np.stack([np.median(s["e"], 0), np.median(s["mu_frac"], 0), np.median(phi, 0), np.median(s["k"], 0)], -1)
+    d = local_params(s["d_z"], data["d_nom"][None], data["d_sd"][None])
+    theta = np.stack([np.median(s["e"], 0), np.median(mu_used(s["mu_frac"], data), 0), np.median(phi, 0),
+                      np.median(s["k"], 0),
+                      np.median(d, 0)], -1)
     current = {f"{x.name}.{p.name}": float(np.median(s[f"{x.name}.{p.name}"])) for x in fit_.effects for p in x.params}
     return theta, current
 
 
 def _prior_precision(data):
-    """Diagonal prior precision of (e, mu/mu0, phi, k) per test (the priors' curvature, linearised)."""
+    """Diagonal prior precision of (e, mu/mu0, phi, k, d) per test (the priors' curvature, linearised)."""
     def beta_var(ab):
         a, b = ab[:, 0], ab[:, 1]
         return a * b / ((a + b) ** 2 * (a + b + 1))
 
     phi_sd = np.maximum(data["phi_sd"], 1e-4)  # a fixed phi: stiff, not singular
     k_sd = np.where(np.asarray(data["phys"]["has_inertia"]), 1e-4, K_PRIOR[1])
-    return np.stack([1 / beta_var(data["e_ab"]), 1 / beta_var(data["mu_ab"]), 1 / phi_sd**2, 1 / k_sd**2], -1)
+    d_sd = np.maximum(data["d_sd"], 1e-4)
+    mu_prec = np.where(data["sideswipe"], 1 / beta_var(data["mu_ab"]), 1e8)  # non-sideswipe: mu = mu0, fixed
+    return np.stack([1 / beta_var(data["e_ab"]), mu_prec, 1 / phi_sd**2, 1 / k_sd**2,
+                     1 / d_sd**2], -1)
 
 
 @functools.lru_cache(maxsize=64)
@@ -350,7 +372,7 @@ def _jacobian_fn(base_effects, candidate):
 
     def f(th, beta, phys, base_params):
         p = dict(zip(names, beta))
-        return I.predict_vector(phys, th[0], th[1], th[2], th[3], effects, tuple(base_params) + (p,))
+        return I.predict_vector(dict(phys, d=th[4]), th[0], th[1], th[2], th[3], effects, tuple(base_params) + (p,))
 
     ax = (0, None, 0, None)
     return jax.jit(lambda th, beta, phys, bp: (jax.vmap(f, in_axes=ax)(th, beta, phys, bp),
@@ -359,7 +381,7 @@ def _jacobian_fn(base_effects, candidate):
 
 
 def _jacobians(data, base_effects, current, candidate, theta):
-    """Standardised residuals r (n, C), J_theta (n, C, 4) and J_beta (n, C, q) at the candidate's null."""
+    """Standardised residuals r (n, C), J_theta (n, C, 5) and J_beta (n, C, q) at the candidate's null."""
     import jax.numpy as jnp
 
     null = jnp.asarray([p.null for p in candidate.params], dtype=jnp.float64)

@@ -127,6 +127,7 @@ def format_check(report):
 
 def _figures(report, out):
     from . import instruments as I
+    from .check import mu_used
 
     import matplotlib
 
@@ -166,7 +167,7 @@ def _figures(report, out):
            "v0": np.asarray(arrays["v0"]), "mass": np.where(np.isfinite(rows["mass"].astype(float)), rows["mass"], np.nan)
            if "mass" in rows else None,
            "k": np.where(arrays["has_inertia"], np.sqrt(arrays["inertia"] / arrays["mass"]), np.median(s["k"], 0)),
-           "gamma": np.asarray(arrays["gamma"]), "mu_frac": np.median(s["mu_frac"], 0)}
+           "gamma": np.asarray(arrays["gamma"]), "mu_frac": np.median(mu_used(s["mu_frac"], report["_data"]), 0)}
     panels = [(k, lab, sc) for k, lab, sc in COVARIATES if cov.get(k) is not None and np.isfinite(cov[k]).any()]
     cats = [c for c in CATEGORIES if c in rows and rows[c].notna().any()]
     ncol = 3
@@ -274,7 +275,7 @@ def add_cli_arguments(p):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--chains", type=int, help="default 4")
     p.add_argument("--warmup", type=int, help="default 500")
-    p.add_argument("--draws", type=int, help="default 500")
+    p.add_argument("--draws", type=int, help="default 750")
     p.add_argument("--phi-prior-sd", type=float, default=0.0,
                    help="deg; sd of phi around a record's non-measured phi (0: fixed, as the paper's fitted values)")
     p.add_argument("--max-effects", type=int, help="forward-selection steps (default 2)")

@@ -144,7 +144,7 @@ def records_to_arrays(df, *, source="<tests>"):
         "mass": np.where(has_mass, mass, 1.0),
         "inertia": np.where(np.isfinite(inertia) & has_mass, inertia, 1.0),
         "has_inertia": np.isfinite(inertia) & has_mass,
-        "d": _col(rows, "d"), "phi": _col(rows, "phi"), "gamma": _col(rows, "gamma"),
+        "d": _col(rows, "d"), "sigma_d": _col(rows, "sigma_d"), "phi": _col(rows, "phi"), "gamma": _col(rows, "gamma"),
         "phi_measured": mask[:, CHANNELS.index("phi_measured")] > 0,
         "accel_x": np.nan_to_num(_col(rows, "accel_x")), "accel_y": np.nan_to_num(_col(rows, "accel_y")),
         "obs": obs, "sigma": sigma, "mask": mask,

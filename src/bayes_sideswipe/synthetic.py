@@ -46,7 +46,9 @@ def _draw_test(rng, groups):
         "v0": 17.9 + rng.normal(0.0, 0.15),
         "d": rng.uniform(1.9, 2.6), "phi": math.radians(rng.uniform(20.0, 40.0)),
         "gamma": rng.normal(*pg),
-        "e": float(np.clip(rng.beta(*pe), 0.0, 0.6)), "mu_frac": float(np.clip(rng.beta(*pm), 0.05, 1.0)),
+        # Non-sideswipe: sliding ends, mu = mu0 by definition (the draw keeps the random stream aligned).
+        "e": float(np.clip(rng.beta(*pe), 0.0, 0.6)),
+        "mu_frac": float(np.clip(rng.beta(*pm), 0.05, 1.0)) if g == "sideswipe" else 1.0 + 0.0 * rng.beta(*pm),
     }
 
 
