@@ -6,7 +6,8 @@ with the effect hidden in its truth; the check with all candidates. Prints,
 per (effect, size): how often the base model is flagged, the effect ranks
 first, its confirming fit is kept (ELPD-LOO > 2 SE), the conclusion names it,
 and the 90 % interval of its fitted size covers the truth; and the mean RMSE
-before -> after. Size 0 is the control.
+before -> after; "any kept" is how often any candidate was kept. Size 0 is the
+control (then only "flagged" and "any kept" mean anything: both should be small).
 
     python bench/hidden_effect_sweep.py                     # all effects, 3 sizes, 5 seeds (~20 min)
     python bench/hidden_effect_sweep.py --effects tire_impulse --sizes 1.0 --seeds 10
@@ -38,7 +39,7 @@ def main(argv=None):
     candidates = E.load_effects(["tire_impulse", "contact_moment", "marker_offset", USER])
     by = {c.name: c for c in candidates}
     print(f"{'effect':<16}{'size':>6}{'flagged':>9}{'first':>7}{'kept':>6}{'named':>7}{'cover90':>9}"
-          f"{'RMSE before->after':>22}{'s/run':>7}")
+          f"{'any kept':>9}{'RMSE before->after':>22}{'s/run':>7}")
     for name in args.effects.split(","):
         for size in map(float, args.sizes.split(",")):
             stats = []
@@ -53,10 +54,11 @@ def main(argv=None):
                 cover = kept and all(lo <= truth_params[k.split(".")[1]] <= hi
                                      for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
                 stats.append((rep["base"]["fails"], step["ranking"][0]["effect"] == name, kept,
-                              rep["conclusion"]["named"] == name, cover, step["rmse_before"], step["rmse_after"]))
+                              rep["conclusion"]["named"] == name, cover, step["rmse_before"], step["rmse_after"],
+                              step["accepted"]))
             a = np.asarray(stats, dtype=float)
             print(f"{name:<16}{size:>6.2f}{a[:, 0].mean():>9.2f}{a[:, 1].mean():>7.2f}{a[:, 2].mean():>6.2f}"
-                  f"{a[:, 3].mean():>7.2f}{a[:, 4].sum() / max(a[:, 2].sum(), 1):>9.2f}"
+                  f"{a[:, 3].mean():>7.2f}{a[:, 4].sum() / max(a[:, 2].sum(), 1):>9.2f}{a[:, 7].mean():>9.2f}"
                   f"{a[:, 5].mean():>13.2f} -> {a[:, 6].mean():.2f}{(time.time() - t0) / args.seeds:>7.1f}",
                   flush=True)
 

@@ -159,3 +159,16 @@ def test_measured_d_becomes_latent_and_fitted_d_stays_fixed():
     np.testing.assert_array_equal(data["d_sd"], [0.05, 0.0, 0.0])
     np.testing.assert_array_equal(data["d_nom"], records["d"])
     assert np.all(data["phi_sd"] == C.PHI_MEASURED_PRIOR_SD)  # full level: phi measured
+
+
+def test_rows_with_fitted_parameters_only_are_skipped_by_the_check():
+    import pandas as pd
+
+    records, _ = synthetic.generate(3, seed=4)
+    extra = pd.DataFrame([{"test_id": "FIT1", "configuration": "barrier", "v0": 17.9, "e": 0.1, "mu_frac": 0.9,
+                           "d": 2.0, "phi": 0.5, "gamma": 1.3, "group": "sideswipe"}])
+    both = validate_records(pd.concat([records, extra], ignore_index=True), source="mixed")
+    arrays = I.records_to_arrays(both)
+    assert arrays["skipped"] == ["FIT1"] and len(arrays["test_id"]) == 3 and arrays["obs"].shape[0] == 3
+    with pytest.raises(RecordError, match="no barrier test carries a measurement"):
+        I.records_to_arrays(validate_records(extra, source="only"))

@@ -595,7 +595,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     return {
         "source": source, "priors": meta["priors"], "settings": settings.__dict__,
         "instruments": dict(zip(("every_test", "some_tests"), I.present_instruments(meta["arrays"]))),
-        "tests": meta["arrays"]["test_id"], "base": verdict(base, meta),
+        "tests": meta["arrays"]["test_id"], "skipped_tests": meta["arrays"]["skipped"], "base": verdict(base, meta),
         "base_diagnostics": diagnostics_problems(base), "final_model": [x.name for x in current.effects],
         "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current),
         "steps": steps, "history": history, "identifiability": ident,

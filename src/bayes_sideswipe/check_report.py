@@ -70,6 +70,8 @@ def format_check(report):
     lines = [f"Model check of {len(report['tests'])} barrier tests from {report['source']}  (priors {report['priors']})",
              f"Instruments on every test: {', '.join(report['instruments']['every_test']) or 'none'}"
              f"; on some: {', '.join(report['instruments']['some_tests']) or 'none'}"]
+    if report.get("skipped_tests"):
+        lines.append(f"Skipped (no measurement to check, e.g. fitted parameters only): {', '.join(report['skipped_tests'])}")
     problems = report["base_diagnostics"] + report["final_diagnostics"]
     if problems:
         lines += ["!" * 78, "SAMPLER DIAGNOSTICS FAIL: the numbers below are not trustworthy:"]

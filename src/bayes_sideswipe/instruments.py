@@ -138,7 +138,7 @@ def records_to_arrays(df, *, source="<tests>"):
     put("phi_measured", np.where(np.isfinite(_col(rows, "sigma_phi")), _col(rows, "phi"), np.nan), _col(rows, "sigma_phi"))
     put("accel_dvx", _col(rows, "accel_dvx"), _col(rows, "sigma_accel_dv"))
     put("accel_dvy", _col(rows, "accel_dvy"), _col(rows, "sigma_accel_dv"))
-    return {
+    out = {
         "test_id": [str(t) for t in rows["test_id"]],
         "v0": _col(rows, "v0"), "vy0": np.nan_to_num(_col(rows, "vy0")), "omega0": np.nan_to_num(_col(rows, "omega0")),
         "mass": np.where(has_mass, mass, 1.0),
@@ -152,6 +152,18 @@ def records_to_arrays(df, *, source="<tests>"):
                                                                            else [None] * n)],
         "rows": rows,
     }
+    keep = mask.any(axis=1)  # rows with fitted parameters only carry nothing to check
+    out["skipped"] = [t for t, k in zip(out["test_id"], keep) if not k]
+    if not keep.any():
+        raise RecordError(f"{source}: no barrier test carries a measurement the check can use "
+                          f"(expected at least one of {', '.join(CHANNELS)})")
+    if not keep.all():
+        for key, value in list(out.items()):
+            if key == "rows":
+                out[key] = value[keep].reset_index(drop=True)
+            elif key != "skipped":
+                out[key] = [v for v, k in zip(value, keep) if k] if isinstance(value, list) else value[keep]
+    return out
 
 
 NUMERIC = ("v0", "vy0", "omega0", "mass", "inertia", "has_inertia", "d", "gamma", "accel_x", "accel_y")
