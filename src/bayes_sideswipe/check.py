@@ -26,7 +26,7 @@ them. See ``docs/criticism.md``.
 
 import functools
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -537,7 +537,7 @@ def conclude(ranking, steps, ident, alpha):
 
 
 def compare(new, old):
-    """ELPD-LOO difference new - old and its standard error (paired over tests)."""
+    """ELPD-LOO difference new - old and its standard error (paired over the measurements)."""
     d = new.elpd_i - old.elpd_i
     return float(d.sum()), float(math.sqrt(len(d) * np.var(d)))
 
@@ -566,7 +566,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     steps = []
     remaining = list(candidates)
     ident = identifiability(current, data, meta, remaining) if remaining else None
-    first_ranking = score_tests(current, data, remaining) if remaining else []
+    first_ranking = ident["ranking"] if ident else []
     for _ in range(settings.max_effects):
         if not remaining:
             break
@@ -599,10 +599,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
         "base_diagnostics": diagnostics_problems(base), "final_model": [x.name for x in current.effects],
         "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current),
         "steps": steps, "history": history, "identifiability": ident,
-        "conclusion": conclude(first_ranking, steps, ident, settings.alpha) if remaining else None,
+        "conclusion": conclude(first_ranking, steps, ident, settings.alpha) if candidates else None,
         "_fits": {"base": base, "final": current}, "_meta": meta, "_data": data,
     }
 
-
-def with_settings(settings, **changes):
-    return replace(settings, **changes)
