@@ -78,7 +78,10 @@ def format_check(report):
         lines += [f"  - {p}" for p in dict.fromkeys(problems)]
         lines.append("!" * 78)
     lines.append("\nBase model (rigid-body PIM): "
-                 + ("FAILS" if b["fails"] else "no evidence of failure")
+                 + ("FAILS" if b["fails"] else
+                    # between the nominal rate and the failure bar: say so rather than "no evidence"
+                    "more outliers than chance, short of the p < 0.001 bar for failing" if b["p_binomial"] < 0.05
+                    else "no evidence of failure")
                  + f": {b['flagged']} of {b['items']} measurements outside their leave-one-out predictive "
                  f"(p < 0.01; {b['expected']:.1f} expected by chance, binomial p = {b['p_binomial']:.2g}); "
                  f"standardised-residual RMSE {b['rmse']:.2f}")
