@@ -1,6 +1,7 @@
 """Benchmark: wall time of ``priors fit`` and of ``priors update`` with 10 new tests, with ESS and R-hat.
 
-    PYTHONPATH=src python bench/bench_priors_fit.py [--chains 4 --warmup 1000 --draws 2000]
+    PYTHONPATH=src python bench/bench_priors_fit.py [--chains 4 --warmup 500 --draws 1000]
+        [--e-population censored|beta] [--target-accept 0.8]
         [--chain-method sequential|parallel|vectorized] [--skip-fit] [--skip-update]
 
 Each timed call runs twice: the first may compile (cold persistent cache), the
@@ -41,13 +42,15 @@ def _report(label, seconds, result):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--chains", type=int, default=4)
-    parser.add_argument("--warmup", type=int, default=1000)
-    parser.add_argument("--draws", type=int, default=2000)
+    parser.add_argument("--warmup", type=int, default=500)
+    parser.add_argument("--draws", type=int, default=1000)
+    parser.add_argument("--e-population", default="censored", choices=("censored", "beta"),
+                        help="censored (default, v3) or beta (v2: --warmup 1000 --draws 2000 --target-accept 0.9)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--chain-method", default="sequential", choices=("sequential", "parallel", "vectorized"))
     parser.add_argument("--devices", type=int, default=None,
                         help="host devices for 'parallel' (default: one per chain; fewer makes numpyro run sequentially)")
-    parser.add_argument("--target-accept", type=float, default=0.9)
+    parser.add_argument("--target-accept", type=float, default=0.8)
     parser.add_argument("--runs", type=int, default=2, help="runs per command: the first may compile (default 2)")
     parser.add_argument("--skip-fit", action="store_true")
     parser.add_argument("--skip-update", action="store_true")
@@ -66,7 +69,8 @@ def main(argv=None):
     from bayes_sideswipe.priors import REPO_PRIORS_DIR
 
     settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                          chain_method=args.chain_method, target_accept=args.target_accept)
+                          chain_method=args.chain_method, target_accept=args.target_accept,
+                          e_population=args.e_population)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus; settings: {settings}")
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
@@ -86,8 +90,8 @@ def main(argv=None):
             for i, attempt in enumerate(ATTEMPTS[: args.runs]):
                 folder = scratch / f"update{i}"
                 folder.mkdir()
-                for name in ("iihs-appendix2-v1.yaml", "iihs-hierarchical-v2.yaml"):
-                    shutil.copy(REPO_PRIORS_DIR / name, folder / name)
+                for path in sorted(REPO_PRIORS_DIR.glob("iihs-*-v*.yaml")):  # the shipped versions: v1, v2, v3
+                    shutil.copy(path, folder / path.name)
                 t0 = time.perf_counter()
                 out = U.update(new, priors_dir=folder, settings=settings, created="2026-12-13", allow_unreliable=True)
                 _report(f"priors update +10 tests, {attempt}", time.perf_counter() - t0, out["result"])

@@ -14,9 +14,17 @@ from bayes_sideswipe.priors import load_priors
 SMALL = H.Settings(chains=2, warmup=150, draws=150, n_predictive=2000)
 
 
+V3_CREATED = "2026-12-16"  # the date written into the shipped v3 file
+
+
 @pytest.fixture(scope="module")
 def fitted():
-    return H.fit()  # the default settings: 4 chains x (1000 + 2000), robust population, all 41 tests
+    return H.fit()  # the default settings (= v3): 4 chains x (500 + 1000), censored e, robust, all 41 tests
+
+
+@pytest.fixture(scope="module")
+def fitted_v2():
+    return H.fit(settings=H.V2_SETTINGS)  # Beta e population, 4 chains x (1000 + 2000)
 
 
 def test_three_sigma_rule_flags_cf11006_only():
@@ -74,6 +82,19 @@ def test_sideswipe_predictive_covers_paper_ranges(fitted):
 
 
 @pytest.mark.slow
+def test_censored_e_reproduces_the_share_of_tests_at_zero(fitted):
+    """A posterior-predictive check of the point mass: P(e = 0) for a new test against the share of
+    Appendix 2 Part 1 tests printed at e = 0 (8 of 25 sideswipe, 5 of 16 non-sideswipe)."""
+    rows = fitted["rows"]
+    for group in H.GROUP_NAMES:
+        printed = np.asarray(rows[rows["group"] == group]["e"], dtype=float)
+        share, n = np.mean(printed == 0.0), len(printed)
+        p0 = np.mean(fitted["predictive"][group]["e"] == 0.0)
+        assert abs(p0 - share) < 2 * math.sqrt(share * (1 - share) / n), (group, p0, share)
+        assert np.mean(fitted["predictive"][group]["e"]) == pytest.approx(np.mean(printed), abs=0.03), group
+
+
+@pytest.mark.slow
 def test_non_sideswipe_mu_frac_concentrated_near_one(fitted):
     mu = fitted["predictive"]["non_sideswipe"]["mu_frac"]
     assert np.median(mu) >= 0.99
@@ -93,11 +114,12 @@ def test_per_test_estimates_track_paper(fitted):
 
 @pytest.mark.slow
 def test_prior_file_round_trip_and_deterministic(fitted, tmp_path):
-    a = H.write_prior_file(fitted, tmp_path / "a.yaml")
-    b = H.write_prior_file(fitted, tmp_path / "b.yaml")
+    a = H.write_prior_file(fitted, tmp_path / "a.yaml", version=3)
+    b = H.write_prior_file(fitted, tmp_path / "b.yaml", version=3)
     assert a.read_bytes() == b.read_bytes()
     doc = load_priors(a)
-    assert doc["name"] == "iihs-hierarchical-v2" and doc["prior_version"] == 2
+    assert doc["name"] == "iihs-hierarchical-v3" and doc["prior_version"] == 3
+    assert "censored" in doc["fit_method"]
     g = doc["groups"]["barrier_sideswipe"]
     assert g["n"] == 25 and "CF11006" in g["tests"]
     assert 0.1 < g["e"]["mean"] < 0.17 and 0.84 < g["mu_frac"]["mean"] < 0.9
@@ -140,16 +162,32 @@ def test_cli_fit_writes_a_valid_file(tmp_path):
     assert doc["groups"]["barrier_sideswipe"]["n"] == 24
 
 
-@pytest.mark.slow
-def test_shipped_v2_file_is_this_fit(fitted, tmp_path):
-    """priors/iihs-hierarchical-v2.yaml (and its package copy) is exactly the default fit, regenerated."""
+def _assert_shipped(result, tmp_path, version, **kwargs):
     from bayes_sideswipe.priors import REPO_PRIORS_DIR, package_priors_dir
 
-    fresh = H.write_prior_file(fitted, tmp_path / "iihs-hierarchical-v2.yaml").read_bytes()
-    package = package_priors_dir() / "iihs-hierarchical-v2.yaml"
+    name = f"iihs-hierarchical-v{version}.yaml"
+    fresh = H.write_prior_file(result, tmp_path / name, version=version, **kwargs).read_bytes()
+    package = package_priors_dir() / name
     assert package.read_bytes() == fresh
-    repo = REPO_PRIORS_DIR / "iihs-hierarchical-v2.yaml"
+    repo = REPO_PRIORS_DIR / name
     if repo.parent.joinpath("..", "pyproject.toml").exists():
         assert repo.read_bytes() == fresh
     doc = load_priors(package)
     assert doc["groups"]["barrier_sideswipe"]["n"] == 25
+    return doc
+
+
+@pytest.mark.slow
+def test_shipped_v2_file_is_this_fit(fitted_v2, tmp_path):
+    """priors/iihs-hierarchical-v2.yaml (and its package copy) is exactly the v2 fit, regenerated."""
+    d = fitted_v2["diagnostics"]
+    assert d["max_r_hat"] < 1.01 and d["divergences"] == 0 and d["min_ess"] > 400, d
+    doc = _assert_shipped(fitted_v2, tmp_path, 2)
+    assert "censored" not in doc["fit_method"]
+
+
+@pytest.mark.slow
+def test_shipped_v3_file_is_this_fit(fitted, tmp_path):
+    """priors/iihs-hierarchical-v3.yaml (and its package copy) is exactly the default fit, regenerated."""
+    doc = _assert_shipped(fitted, tmp_path, 3, created=V3_CREATED)
+    assert "censored" in doc["fit_method"]

@@ -269,9 +269,10 @@ def test_load_default_is_latest(shipped):
 
 def test_load_falls_back_to_package_copy(monkeypatch, tmp_path, shipped):
     monkeypatch.setattr(priors, "REPO_PRIORS_DIR", tmp_path / "no-such-folder")
-    assert priors.available_versions() == [1, 2]  # iihs-appendix2-v1, iihs-hierarchical-v2: one sequence
+    # iihs-appendix2-v1, iihs-hierarchical-v2 and -v3: one sequence
+    assert priors.available_versions() == [1, 2, 3]
     assert priors.load_priors(version=1) == shipped
-    assert priors.load_priors()["name"] == "iihs-hierarchical-v2"
+    assert priors.load_priors()["name"] == "iihs-hierarchical-v3"
 
 
 def test_load_unknown_version_or_mismatch(tmp_path):

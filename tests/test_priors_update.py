@@ -50,7 +50,7 @@ def write_csv(path, rows, columns=COLUMNS):
 def fresh_priors_dir(tmp):
     folder = Path(tmp) / "priors"
     folder.mkdir()
-    for name in ("iihs-appendix2-v1.yaml", "iihs-hierarchical-v2.yaml"):
+    for name in ("iihs-appendix2-v1.yaml", "iihs-hierarchical-v2.yaml", "iihs-hierarchical-v3.yaml"):
         shutil.copy(P.REPO_PRIORS_DIR / name, folder / name)
     return folder
 
@@ -74,6 +74,7 @@ def test_one_version_sequence_across_families(tmp_path):
     assert P.available_versions()[:2] == [1, 2]
     assert P.load_priors(version=1)["name"] == "iihs-appendix2-v1"
     assert P.load_priors(version=2)["name"] == "iihs-hierarchical-v2"
+    assert P.load_priors(version=3)["name"] == "iihs-hierarchical-v3"
     assert P.load_priors()["prior_version"] == max(P.available_versions())
     with pytest.raises(RecordError, match=r"version 9 is not shipped.*v1 \(iihs-appendix2-v1\.yaml\), "
                                           r"v2 \(iihs-hierarchical-v2\.yaml\)"):
@@ -108,6 +109,15 @@ def test_optional_provenance_keys_are_validated(tmp_path, edit, message):
     path.write_text(yaml.safe_dump(document))
     with pytest.raises(RecordError, match=message):
         P.load_priors(path)
+
+
+def test_update_says_when_the_model_changes():
+    v2, v3 = P.load_priors(version=2), P.load_priors(version=3)
+    censored, beta = H.Settings(), H.Settings(e_population="beta")
+    assert U.model_change_note(v3, censored) is None and U.model_change_note(v2, beta) is None
+    assert "v2 was fitted with the beta e population, this update uses censored" in U.model_change_note(v2, censored)
+    assert "--e-population censored keeps it" in U.model_change_note(v3, beta)
+    assert U.model_change_note(P.load_priors(version=1), censored) is None  # v1 is not a hierarchical fit
 
 
 def test_show_and_diff_of_shipped_versions(tmp_path, capsys):
@@ -214,10 +224,10 @@ def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
 
     assert run(args + ["--allow-unreliable"]) == 0
     assert "WARNING: UNRELIABLE FIT" in capsys.readouterr().err
-    v3 = P.load_priors(version=3, priors_dir=folder)
-    assert v3["name"] == "iihs-hierarchical-v3" and v3["previous_version"] == 2
-    assert v3["added_tests"] == [f"SYN1-{i:03d}" for i in range(5)]
-    assert "unreliable" in v3["diagnostics"] and v3["settings"]["draws"] == 40
+    v4 = P.load_priors(version=4, priors_dir=folder)
+    assert v4["name"] == "iihs-hierarchical-v4" and v4["previous_version"] == 3
+    assert v4["added_tests"] == [f"SYN1-{i:03d}" for i in range(5)]
+    assert "unreliable" in v4["diagnostics"] and v4["settings"]["draws"] == 40
     database = folder / "database" / "added_tests.csv"
     first_bytes = database.read_bytes()
     sha = hashlib.sha256(first.read_bytes()).hexdigest()
@@ -226,12 +236,12 @@ def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
     assert sources == [f"first.csv sha256:{sha} added {CREATED}"] * 5
     from bayes_sideswipe.database import database_hash
 
-    assert v3["database_sha256"] == database_hash(first_bytes) != database_hash()
-    assert set(v3["groups"]["barrier_sideswipe"]["tests"]) >= set(v3["added_tests"])
-    influence = v3["groups"]["barrier_sideswipe"]["influence"]
-    assert influence and {r["test"] for r in influence} <= set(v3["groups"]["barrier_sideswipe"]["tests"])
-    v2_bytes = (folder / "iihs-hierarchical-v2.yaml").read_bytes()
-    v3_bytes = (folder / "iihs-hierarchical-v3.yaml").read_bytes()
+    assert v4["database_sha256"] == database_hash(first_bytes) != database_hash()
+    assert set(v4["groups"]["barrier_sideswipe"]["tests"]) >= set(v4["added_tests"])
+    influence = v4["groups"]["barrier_sideswipe"]["influence"]
+    assert influence and {r["test"] for r in influence} <= set(v4["groups"]["barrier_sideswipe"]["tests"])
+    shipped_v3_bytes = (folder / "iihs-hierarchical-v3.yaml").read_bytes()
+    v4_bytes = (folder / "iihs-hierarchical-v4.yaml").read_bytes()
 
     again = write_csv(tmp_path / "again.csv", synthetic_rows(1, 1))  # SYN1-000 again
     assert run(["update", "--tests", str(again), "--priors-dir", str(folder)]) == 2
@@ -243,18 +253,18 @@ def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
     capsys.readouterr()
     assert database.read_bytes().startswith(first_bytes)  # append-only: old bytes are a prefix
     assert len(database.read_bytes()) > len(first_bytes)
-    assert (folder / "iihs-hierarchical-v2.yaml").read_bytes() == v2_bytes  # never overwritten
-    assert (folder / "iihs-hierarchical-v3.yaml").read_bytes() == v3_bytes
-    v4 = P.load_priors(priors_dir=folder)
-    assert v4["prior_version"] == 4 and v4["previous_version"] == 3 and len(v4["added_tests"]) == 20
-    assert run(["diff", "3", "4", "--priors-dir", str(folder)]) == 0
+    assert (folder / "iihs-hierarchical-v3.yaml").read_bytes() == shipped_v3_bytes  # never overwritten
+    assert (folder / "iihs-hierarchical-v4.yaml").read_bytes() == v4_bytes
+    v5 = P.load_priors(priors_dir=folder)
+    assert v5["prior_version"] == 5 and v5["previous_version"] == 4 and len(v5["added_tests"]) == 20
+    assert run(["diff", "4", "5", "--priors-dir", str(folder)]) == 0
     out = capsys.readouterr().out
     assert "barrier_sideswipe: n 30 -> 45; added: SYN2-000" in out and "database_sha256:" in out
 
 
 @pytest.fixture(scope="module")
 def shifted(tmp_path_factory):
-    """Updates with 5, 20 and 80 synthetic tests, each from v2 in its own priors folder."""
+    """Updates with 5, 20 and 80 synthetic tests, each from v3 in its own priors folder."""
     out = {}
     for n in (5, 20, 80):
         tmp = tmp_path_factory.mktemp(f"shift{n}")
@@ -266,10 +276,10 @@ def shifted(tmp_path_factory):
 
 @pytest.mark.slow
 def test_prior_moves_toward_truth_monotonically(shifted):
-    v2 = P.load_priors(version=2)["groups"]["barrier_sideswipe"]["mu_frac"]["mean"]
+    v3 = P.load_priors(version=3)["groups"]["barrier_sideswipe"]["mu_frac"]["mean"]
     means = {n: r["document"]["groups"]["barrier_sideswipe"]["mu_frac"]["mean"] for n, r in shifted.items()}
-    distance = [abs(v2 - TRUE_MU)] + [abs(means[n] - TRUE_MU) for n in (5, 20, 80)]
-    print("mu_frac predictive mean: v2", v2, means, "distance to truth", distance)
+    distance = [abs(v3 - TRUE_MU)] + [abs(means[n] - TRUE_MU) for n in (5, 20, 80)]
+    print("mu_frac predictive mean: v3", v3, means, "distance to truth", distance)
     assert all(a > b for a, b in zip(distance, distance[1:])), distance
     # 80 of 105 sideswipe tests come from the shifted population: most of the way there
     assert distance[-1] < 0.5 * distance[0], distance
@@ -283,8 +293,8 @@ def test_prior_moves_toward_truth_monotonically(shifted):
 
 @pytest.mark.slow
 def test_reconstruction_moves_exactly_as_the_prior(shifted):
-    """CF11002 pinned to v2 and to the updated v3: the posterior under v3 is the v2 posterior
-    reweighted by p_v3(θ) / p_v2(θ) (same likelihood); checked within Monte Carlo error.
+    """CF11002 pinned to v3 and to the updated v4: the posterior under v4 is the v3 posterior
+    reweighted by p_v4(θ) / p_v3(θ) (same likelihood); checked within Monte Carlo error.
 
     The evidence sigmas are inflated x5 (weak evidence), so that the prior's move of mu/mu0
     (0.87 -> about 0.74) shows in the posterior well beyond Monte Carlo error."""
@@ -300,7 +310,7 @@ def test_reconstruction_moves_exactly_as_the_prior(shifted):
                                                     for item in base.evidence))
     folder = shifted[80]["path"].parent
     runs = {}
-    for version in (2, 3):
+    for version in (3, 4):
         collision = dataclasses.replace(base.collision, priors_file=str(P.version_path(version, folder)),
                                         priors_version=version)
         case = dataclasses.replace(base, sampler=sampler, collision=collision)
@@ -311,7 +321,7 @@ def test_reconstruction_moves_exactly_as_the_prior(shifted):
         mcmc = inference.run_nuts(case, components, progress=False)
         samples = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
         runs[version] = (case, components, samples)
-    (case, comp2, s2), (_, comp3, s3) = runs[2], runs[3]
+    (case, comp2, s2), (_, comp3, s3) = runs[3], runs[4]  # old prior: comp2, s2; updated: comp3, s3
     log_ratio = np.asarray(logsumexp(inference.component_log_densities(comp3, jnp.asarray(s2["e"]),
                                                                        jnp.asarray(s2["mu_frac"]),
                                                                        jnp.asarray(s2["gamma"])), axis=-1)
@@ -330,7 +340,7 @@ def test_reconstruction_moves_exactly_as_the_prior(shifted):
         # MC error: i.i.d. approximation inflated x3 for autocorrelation, both estimates
         se = 3 * np.hypot(s3[site].std() / np.sqrt(n), s2[site].std() / np.sqrt(ess_w))
         moved = abs(direct - s2[site].mean())
-        print(site, "v2", s2[site].mean(), "v3", direct, "v2 reweighted", reweighted, "se", se)
+        print(site, "v3", s2[site].mean(), "v4", direct, "v3 reweighted", reweighted, "se", se)
         assert abs(direct - reweighted) < 3 * se, (site, direct, reweighted, se)
         if site == "mu_frac":
             assert moved > 3 * se and direct < s2[site].mean()  # the prior moved mu/mu0 down, the posterior too
@@ -380,7 +390,10 @@ def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
     data = H.model_data(rows, fitted, n_groups=n_groups)
     info = initialize_model(jax.random.PRNGKey(0), H.model, model_args=(data,))
     assert np.isfinite(float(info.potential_fn(info.param_info.z)))
-    assert info.param_info.z["e_fitted"].shape == (11,) and info.param_info.z["e_zg"].shape == (4,)
+    assert info.param_info.z["e_zf"].shape == (11,) and info.param_info.z["e_zg"].shape == (4,)
+    info = initialize_model(jax.random.PRNGKey(0), H.model, model_args=(data,), model_kwargs={"e_population": "beta"})
+    assert np.isfinite(float(info.potential_fn(info.param_info.z)))
+    assert info.param_info.z["e_fitted"].shape == (11,)
 
 
 def test_vehicle_rows_must_agree_and_rows_must_be_usable(tmp_path):

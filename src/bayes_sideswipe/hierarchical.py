@@ -10,18 +10,31 @@ crash is the population's posterior predictive. See ``docs/hierarchical.md``.
 
 Model (41 vehicle-to-barrier tests of Appendix 2 Part 1)
 ---------------------------------------------------------
-For test ``i`` in group ``g`` (0 = sideswipe, 1 = non-sideswipe), ``q`` one
-of ``e`` and ``mu`` (``mu_frac = mu/mu0``)::
+For test ``i`` in group ``g`` (0 = sideswipe, 1 = non-sideswipe),
+``mu_frac = mu/mu0``::
 
-    q[i] ~ (1 - w_q) Beta(m_q[g] c_q[g], (1 - m_q[g]) c_q[g]) + w_q Uniform(0, 1)
-    logit m_q[g] = shared_q + tau_q * zg_q[g]   (group means partially pooled)
-    shared_e ~ N(logit 0.12, 1.5), shared_mu ~ N(logit 0.9, 1.5), tau_q ~ HalfNormal(1)
-    log c_q[g] ~ N(log 8, 1.5),  zg_q[g] ~ N(0, 1),  w_q ~ Beta(1, 19)
+    e[i] = clip(m_e[g] + s_e[g] z[i], 0, 1),  z[i] ~ StudentT(4)   (censored; default from v3)
+    m_e[g] = shared_e + tau_e * zg_e[g],  shared_e ~ N(0.10, 0.20), tau_e ~ HalfNormal(0.10)
+    s_e[g] ~ HalfNormal(0.30)
+    mu_frac[i] ~ (1 - w) Beta(m[g] c[g], (1 - m[g]) c[g]) + w Uniform(0, 1)
+    logit m[g] = shared + tau * zg[g]   (group means partially pooled)
+    shared ~ N(logit 0.9, 1.5), tau ~ HalfNormal(1), log c[g] ~ N(log 8, 1.5), zg[g] ~ N(0, 1), w ~ Beta(1, 19)
     k[i] ~ TruncatedNormal(1.4 m, 0.12 m, [1.0, 1.9])   (radius of gyration)
     (V_x, V_y, Omega)[i] ~ Normal(PIM(v0, d, phi, Gamma, e, mu_frac, k), sigma)
     sigma = (0.3 m/s, 0.3 m/s, 5 deg/s)  (cases/cf11002.yaml's video sigmas)
 
+(v2, ``e_population="beta"``: e has the same Beta population as mu_frac with
+``shared_e ~ N(logit 0.12, 1.5)``.)
+
 Choices, stated:
+
+* ``e`` is **censored**: 15 of the 41 tests have e = 0 in Appendix 2, so the
+  population has a point mass at 0 (probability ``P(raw < 0)``) and a smooth
+  density above. Non-centred (``z[i]``), so a test at e = 0 does not tie its
+  latent to the population scale: the Beta population of v2 made a funnel
+  there (R-hat 1.09 for its concentration at 4 x (500 + 1000) draws, where
+  the censored one gives 1.005; docs/hierarchical.md). Student-t(4) ``z`` is
+  the robust population of e (CF11006, e = 0.555, sits in its tail).
 
 * ``d``, ``phi`` and ``Gamma`` are **fixed at the printed values** (the
   paper's fitted phi and its Eq. A2/A5 d and Gamma). With three measurements
@@ -37,10 +50,11 @@ Choices, stated:
   logit-normal: many tests sit at e = 0, which a logit scale turns into a
   huge spread (a tried logit-Student-t model gave a sideswipe e predictive
   95 % interval up to 0.87).
-* Outliers: the default robust population is a Beta contaminated by a
-  Uniform(0, 1) with weight ``w_q`` (a heavy-tailed population in the sense
-  that matters on [0, 1]); it keeps CF11006 (e = 0.555) in without letting it
-  drag the Beta. The predictive for a new test is the Beta alone.
+* Outliers: the robust population of mu_frac (and of e in v2) is a Beta
+  contaminated by a Uniform(0, 1) with weight ``w`` (a heavy-tailed
+  population in the sense that matters on [0, 1]); it keeps an outlier in
+  without letting it drag the Beta. The predictive for a new test is the
+  Beta alone (for the censored e: the Student-t population, tails included).
   ``outlier_rule="3sigma"`` reproduces the paper's rule (drop tests whose
   printed e is more than 3 sd from the mean of all barrier tests: CF11006
   alone), with either population; ``robust=False`` drops the contamination.
@@ -90,8 +104,18 @@ HIER_NAME = "iihs-hierarchical"
 E_HYPER = (math.log(0.12 / 0.88), 1.5, 1.0, math.log(8.0), 1.5)
 MU_HYPER = (math.log(0.9 / 0.1), 1.5, 1.0, math.log(8.0), 1.5)
 W_PRIOR = (1.0, 19.0)  # contamination weight ~ Beta(1, 19): prior mean 5 %
-POPULATION_SITES = ("e_shared", "e_tau", "e_mean", "e_conc", "mu_shared", "mu_tau", "mu_mean", "mu_conc")
-ROBUST_SITES = ("e_w", "mu_w")
+# Censored population for e (default from v3): raw e ~ StudentT(nu, m[g], s[g]) (Normal if not robust), e = clip(raw, 0, 1).
+E_CENSORED_HYPER = (0.10, 0.20, 0.10, 0.30)  # shared mean ~ N(loc, sd); tau ~ HalfNormal(sd); scale ~ HalfNormal(sd)
+E_CENSORED_NU = 4.0
+E_POPULATIONS = ("censored", "beta")
+MU_SITES = ("mu_shared", "mu_tau", "mu_mean", "mu_conc")
+
+
+def population_sites(settings):
+    """Population-level sites reported in the diagnostics (they depend on the e population)."""
+    e = ("e_shared", "e_tau", "e_mean") + (("e_conc",) if settings.e_population == "beta" else ("e_scale",))
+    robust = (("e_w", "mu_w") if settings.e_population == "beta" else ("mu_w",)) if settings.robust else ()
+    return e + MU_SITES + robust
 
 
 @dataclass(frozen=True)
@@ -100,9 +124,9 @@ class Settings:
 
     seed: int = 0
     chains: int = 4
-    warmup: int = 1000
-    draws: int = 2000
-    target_accept: float = 0.9
+    warmup: int = 500
+    draws: int = 1000
+    target_accept: float = 0.8
     dense_mass: bool = False
     chain_method: str = "sequential"
     robust: bool = True
@@ -110,6 +134,11 @@ class Settings:
     n_predictive: int = 20000
     fitted_sd_e: float = FITTED_SD[0]  # used only by tests entering through fitted e, mu_frac
     fitted_sd_mu_frac: float = FITTED_SD[1]
+    e_population: str = "censored"  # or "beta" (v2); see :func:`model`
+
+
+# The settings v2 (iihs-hierarchical-v2.yaml) was fitted with; its regeneration test uses them.
+V2_SETTINGS = Settings(warmup=1000, draws=2000, target_accept=0.9, e_population="beta")
 
 
 def three_sigma_outliers(df):
@@ -335,7 +364,63 @@ def population_log_density(x, mean, conc, w):
     return logsumexp(jnp.stack([jnp.log1p(-w) + beta, jnp.log(w) + 0.0 * x]), axis=0)
 
 
-def model(data, robust=True):
+def _beta_population(q, hyper, g, gf, n, n_fitted, n_groups, robust):
+    """Per-test ``q`` (and ``q`` of fitted-only tests) from a (contaminated) Beta population, centred."""
+    import jax
+    import jax.numpy as jnp
+    import numpyro
+    import numpyro.distributions as dist
+
+    loc0, shared_sd, tau_sd, conc_loc, conc_sd = hyper
+    shared = numpyro.sample(f"{q}_shared", dist.Normal(loc0, shared_sd))
+    tau = numpyro.sample(f"{q}_tau", dist.HalfNormal(tau_sd))
+    zg = numpyro.sample(f"{q}_zg", dist.Normal(0.0, 1.0).expand([n_groups]).to_event(1))
+    mean = numpyro.deterministic(f"{q}_mean", jax.nn.sigmoid(shared + tau * zg))
+    log_conc = numpyro.sample(f"{q}_log_conc", dist.Normal(conc_loc, conc_sd).expand([n_groups]).to_event(1))
+    conc = numpyro.deterministic(f"{q}_conc", jnp.exp(log_conc))
+    w = numpyro.sample(f"{q}_w", dist.Beta(*W_PRIOR)) if robust else None
+    with numpyro.plate("tests", n):
+        x = numpyro.sample(f"{q}_test", dist.Uniform(0.0, 1.0))  # density via the factor below
+        numpyro.factor(f"{q}_population", population_log_density(x, mean[g], conc[g], w))
+    xf = None
+    if n_fitted:  # tests known only by their reported fitted e, mu_frac
+        with numpyro.plate("fitted_tests", n_fitted):
+            xf = numpyro.sample(f"{q}_fitted", dist.Uniform(0.0, 1.0))
+            numpyro.factor(f"{q}_population_fitted", population_log_density(xf, mean[gf], conc[gf], w))
+    return x, xf
+
+
+def _censored_population(g, gf, n, n_fitted, n_groups, robust):
+    """Per-test ``e`` from a censored (Student-t or Normal) population, non-centred.
+
+    ``raw = m[g] + s[g] z``, ``e = clip(raw, 0, 1)``: a point mass at ``e = 0``
+    (15 of the 41 barrier tests have e = 0 in Appendix 2) and a smooth density
+    above it. Non-centred, so a test pinned at 0 does not couple its latent to
+    the population scale (the funnel that made the Beta population mix slowly).
+    """
+    import jax.numpy as jnp
+    import numpyro
+    import numpyro.distributions as dist
+
+    loc0, shared_sd, tau_sd, scale_sd = E_CENSORED_HYPER
+    shared = numpyro.sample("e_shared", dist.Normal(loc0, shared_sd))
+    tau = numpyro.sample("e_tau", dist.HalfNormal(tau_sd))
+    zg = numpyro.sample("e_zg", dist.Normal(0.0, 1.0).expand([n_groups]).to_event(1))
+    mean = numpyro.deterministic("e_mean", shared + tau * zg)
+    scale = numpyro.sample("e_scale", dist.HalfNormal(scale_sd).expand([n_groups]).to_event(1))
+    z_dist = dist.StudentT(E_CENSORED_NU) if robust else dist.Normal(0.0, 1.0)
+    with numpyro.plate("tests", n):
+        z = numpyro.sample("e_z", z_dist)
+    x = numpyro.deterministic("e_test", jnp.clip(mean[g] + scale[g] * z, 0.0, 1.0))
+    xf = None
+    if n_fitted:
+        with numpyro.plate("fitted_tests", n_fitted):
+            zf = numpyro.sample("e_zf", z_dist)
+        xf = numpyro.deterministic("e_fitted", jnp.clip(mean[gf] + scale[gf] * zf, 0.0, 1.0))
+    return x, xf
+
+
+def model(data, robust=True, e_population="censored"):
     """numpyro model (see the module docstring)."""
     import jax
     import jax.numpy as jnp
@@ -345,25 +430,14 @@ def model(data, robust=True):
     n = data["v0"].shape[0]
     g = data["group"]
     n_groups = data.get("n_groups", 2)
+    gf = data.get("fit_group")
+    n_fitted = 0 if gf is None else gf.shape[0]
     per_test, per_fitted = {}, {}
-    for q, (loc0, shared_sd, tau_sd, conc_loc, conc_sd) in (("e", E_HYPER), ("mu", MU_HYPER)):
-        shared = numpyro.sample(f"{q}_shared", dist.Normal(loc0, shared_sd))
-        tau = numpyro.sample(f"{q}_tau", dist.HalfNormal(tau_sd))
-        zg = numpyro.sample(f"{q}_zg", dist.Normal(0.0, 1.0).expand([n_groups]).to_event(1))
-        mean = numpyro.deterministic(f"{q}_mean", jax.nn.sigmoid(shared + tau * zg))
-        log_conc = numpyro.sample(f"{q}_log_conc", dist.Normal(conc_loc, conc_sd).expand([n_groups]).to_event(1))
-        conc = numpyro.deterministic(f"{q}_conc", jnp.exp(log_conc))
-        w = numpyro.sample(f"{q}_w", dist.Beta(*W_PRIOR)) if robust else None
-        with numpyro.plate("tests", n):
-            x = numpyro.sample(f"{q}_test", dist.Uniform(0.0, 1.0))  # density via the factor below
-            numpyro.factor(f"{q}_population", population_log_density(x, mean[g], conc[g], w))
-        per_test[q] = x
-        if "fit_obs" in data:  # tests known only by their reported fitted e, mu_frac
-            gf = data["fit_group"]
-            with numpyro.plate("fitted_tests", gf.shape[0]):
-                xf = numpyro.sample(f"{q}_fitted", dist.Uniform(0.0, 1.0))
-                numpyro.factor(f"{q}_population_fitted", population_log_density(xf, mean[gf], conc[gf], w))
-            per_fitted[q] = xf
+    if e_population == "censored":
+        per_test["e"], per_fitted["e"] = _censored_population(g, gf, n, n_fitted, n_groups, robust)
+    else:
+        per_test["e"], per_fitted["e"] = _beta_population("e", E_HYPER, g, gf, n, n_fitted, n_groups, robust)
+    per_test["mu"], per_fitted["mu"] = _beta_population("mu", MU_HYPER, g, gf, n, n_fitted, n_groups, robust)
     e = numpyro.deterministic("e", per_test["e"])
     mu_frac = numpyro.deterministic("mu_frac", per_test["mu"])
     loc, sd, lo, hi = K_PRIOR
@@ -401,7 +475,10 @@ def fit(df=None, settings=Settings(), *, added=None, progress=False):
         df = load_barrier_tests()
     rows, fitted, excluded, n_groups = prepare_tests(df, added, settings.outlier_rule)
     data = model_data(rows, fitted, n_groups=n_groups, fitted_sd=(settings.fitted_sd_e, settings.fitted_sd_mu_frac))
-    kernel = NUTS(functools.partial(model, robust=settings.robust), target_accept_prob=settings.target_accept,
+    if settings.e_population not in E_POPULATIONS:
+        raise RecordError(f"e_population: expected one of {E_POPULATIONS}, got {settings.e_population!r}")
+    kernel = NUTS(functools.partial(model, robust=settings.robust, e_population=settings.e_population),
+                  target_accept_prob=settings.target_accept,
                   dense_mass=settings.dense_mass)
     # Always the progress-bar loop (see inference.build_mcmc): the display must not change the draws.
     mcmc = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws, num_chains=settings.chains,
@@ -409,15 +486,24 @@ def fit(df=None, settings=Settings(), *, added=None, progress=False):
     run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
-    pop_sites = POPULATION_SITES + (ROBUST_SITES if settings.robust else ())
+    pop_sites = population_sites(settings)
+    # Diagnostics of the quantities, not of the censored e's latent z: for a test at e = 0, z wanders in the
+    # Student-t tail below the threshold (R-hat 1.03, ESS 200) without changing e (R-hat 1.005, ESS 1400).
     per_test_sites = ("e", "mu_frac", "k") + (("e_fitted", "mu_fitted") if fitted is not None else ())
     summ = summary({k: samples[k] for k in pop_sites + per_test_sites}, group_by_chain=True)
+    # A censored e that is 0 in every draw of every chain has no R-hat (NaN); it is not a mixing failure.
+    constant = {k: np.all(samples[k] == samples[k].reshape(-1, *samples[k].shape[2:])[0], axis=(0, 1))
+                for k in ("e", "e_fitted") if k in summ}
+    checked = {k: {stat: np.atleast_1d(summ[k][stat])[~constant[k].ravel()] if k in constant
+                   else np.atleast_1d(summ[k][stat]) for stat in ("r_hat", "n_eff")} for k in summ}
     diagnostics = {
         "divergences": diverging,
         "population": {k: {"r_hat": _vec(summ[k]["r_hat"]), "ess": _vec(summ[k]["n_eff"])} for k in pop_sites},
-        "max_r_hat": float(max(np.max(summ[k]["r_hat"]) for k in summ)),
-        "min_ess": float(min(np.min(summ[k]["n_eff"]) for k in summ)),
+        "max_r_hat": float(max(np.max(v["r_hat"]) for v in checked.values() if v["r_hat"].size)),
+        "min_ess": float(min(np.min(v["n_eff"]) for v in checked.values() if v["n_eff"].size)),
     }
+    if any(np.any(w) for w in constant.values()):
+        diagnostics["constant_e_tests"] = int(sum(np.sum(w) for w in constant.values()))
     result = {
         "settings": settings,
         "tests": [str(t) for t in rows["test_id"]],
@@ -465,7 +551,9 @@ def predictive(samples, settings):
     import numpy as np
 
     rng = np.random.default_rng([settings.seed, 20261213])
-    flat = {k: samples[k].reshape((-1,) + samples[k].shape[2:]) for k in ("e_mean", "e_conc", "mu_mean", "mu_conc")}
+    censored = settings.e_population == "censored"
+    keys = ("e_mean", "e_scale" if censored else "e_conc", "mu_mean", "mu_conc")
+    flat = {k: samples[k].reshape((-1,) + samples[k].shape[2:]) for k in keys}
     n_post = flat["e_mean"].shape[0]
     n = settings.n_predictive
     out = {}
@@ -473,6 +561,10 @@ def predictive(samples, settings):
         idx = rng.integers(0, n_post, n)
         draw = {}
         for q, key in (("e", "e"), ("mu", "mu_frac")):
+            if q == "e" and censored:
+                z = rng.standard_t(E_CENSORED_NU, n) if settings.robust else rng.standard_normal(n)
+                draw[key] = np.clip(flat["e_mean"][idx, gi] + flat["e_scale"][idx, gi] * z, 0.0, 1.0)
+                continue
             m, c = flat[f"{q}_mean"][idx, gi], flat[f"{q}_conc"][idx, gi]
             draw[key] = rng.beta(m * c, (1.0 - m) * c)
         out[name] = draw
@@ -506,10 +598,21 @@ def _population_log_density_np(x, mean, conc, w):
     return beta if w is None else np.logaddexp(np.log1p(-w) + beta, np.log(w))
 
 
+def _censored_log_density_np(x, mean, scale, robust):
+    """log density of a censored e (point masses at 0 and 1, density between; draws along axis 0)."""
+    import numpy as np
+    from scipy import stats
+
+    d = stats.t(E_CENSORED_NU) if robust else stats.norm()
+    z0, z1, z = (0.0 - mean) / scale, (1.0 - mean) / scale, (x - mean) / scale
+    return np.where(x <= 0.0, d.logcdf(z0), np.where(x >= 1.0, d.logsf(z1), d.logpdf(z) - np.log(scale)))
+
+
 def influence(result, *, top=10):
     """Which tests moved each group's prior most: ``{prior group: [{test, e_mean_shift, ...}]}``.
 
-    Removing test *i*'s population factor ``p(e_i | θ) p(mu_i | θ)`` from the
+    Removing test *i*'s population factor ``p(e_i | θ) p(mu_i | θ)`` (for a
+    censored e: the probability of e = 0 where e_i = 0, the density above) from the
     joint posterior leaves its latent values tied to its own measurements only,
     so the population posterior becomes the one without test *i*. Importance
     weights ``1 / p(e_i, mu_i | θ)`` per draw, Pareto-smoothed (PSIS, Vehtari
@@ -527,15 +630,18 @@ def influence(result, *, top=10):
     from .priors import _r
 
     s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in result["samples"].items()}
-    robust = "e_w" in s
+    censored = "e_scale" in s
+    robust = "mu_w" in s
     latent = [("e_test", "mu_test", result["rows"]["test_id"], [GROUP_NAMES.index(g) for g in result["rows"]["group"]])]
     if result.get("fitted") is not None:
         latent.append(("e_fitted", "mu_fitted", result["fitted"]["test_id"], list(result["fitted"]["fit_group"])))
     out = {}
     for e_site, mu_site, ids, groups in latent:
         for j, (test, g) in enumerate(zip(ids, groups)):
-            log_p = (_population_log_density_np(s[e_site][:, j], s["e_mean"][:, g], s["e_conc"][:, g],
-                                                s["e_w"] if robust else None)
+            log_p = ((_censored_log_density_np(s[e_site][:, j], s["e_mean"][:, g], s["e_scale"][:, g], robust)
+                      if censored else
+                      _population_log_density_np(s[e_site][:, j], s["e_mean"][:, g], s["e_conc"][:, g],
+                                                 s["e_w"] if robust else None))
                      + _population_log_density_np(s[mu_site][:, j], s["mu_mean"][:, g], s["mu_conc"][:, g],
                                                   s["mu_w"] if robust else None))
             log_w, k_hat = array_stats.psislw(-log_p, r_eff=1.0)
@@ -599,10 +705,17 @@ def _group_values(result, name, q):
 
 def fit_method_text(settings):
     pop = "Beta + Uniform(0,1) contamination (robust)" if settings.robust else "Beta"
+    if settings.e_population == "censored":
+        t = f"Student-t({E_CENSORED_NU:g})" if settings.robust else "Normal"
+        pops = (f"(e: censored {t} population per group, e = clip(raw, 0, 1), a point mass at e = 0, group means "
+                f"partially pooled, non-centred; mu_frac: {pop} population per group, mean/concentration, logit "
+                "group means partially pooled)")
+    else:
+        pops = (f"({pop} population per group, mean/concentration; logit group means partially pooled to a shared "
+                "mean)")
     return (
         "barrier groups: hierarchical numpyro model (bayes_sideswipe.hierarchical): per-test latent e, mu_frac "
-        f"({pop} population per group, mean/concentration; logit group means partially pooled to a shared "
-        f"mean) and radius of gyration k ~ TruncNormal(loc, sd, low, high) = {K_PRIOR} m; d, phi, Gamma fixed at "
+        f"{pops} and radius of gyration k ~ TruncNormal(loc, sd, low, high) = {K_PRIOR} m; d, phi, Gamma fixed at "
         "the printed values; likelihood of measured Vx, Vy, Omega through PIM with sd 0.3 m/s, 0.3 m/s, "
         f"5 deg/s; outlier rule {settings.outlier_rule}; NUTS {settings.chains} chains x ({settings.warmup} "
         f"warmup + {settings.draws} draws), target_accept {settings.target_accept}, dense_mass "
@@ -681,8 +794,11 @@ def prior_document(result, *, version=2, created="2026-12-13", package_version=N
 
 
 def _settings_record(result):
-    """Settings as written: the fitted-parameter sds only where some test entered through them (v2 has none)."""
+    """Settings as written: the fitted-parameter sds only where some test entered through them, the e
+    population unless it is v2's Beta (v2 has neither)."""
     record = asdict(result["settings"])
+    if record["e_population"] == "beta":  # v2 predates the choice
+        record.pop("e_population")
     if result.get("fitted") is None:
         record.pop("fitted_sd_e")
         record.pop("fitted_sd_mu_frac")
@@ -773,13 +889,17 @@ def add_fit_parser(sub):
     """The ``fit`` subparser on an ``add_subparsers`` object."""
     f = sub.add_parser("fit", help="hierarchical fit of the barrier-test priors (NUTS)")
     f.add_argument("--output", required=True, help="prior file to write (atomically)")
-    f.add_argument("--version", type=int, default=2, help="prior_version written into the file (default 2)")
+    f.add_argument("--version", type=int, default=None,
+                   help="prior_version written into the file (default: the file name's vN, else one above the folder's highest)")
     f.add_argument("--created", default="2026-12-13", help="date written into the file")
     d = Settings()
     f.add_argument("--seed", type=int, default=d.seed)
     f.add_argument("--chains", type=int, default=d.chains)
     f.add_argument("--warmup", type=int, default=d.warmup)
     f.add_argument("--draws", type=int, default=d.draws)
+    f.add_argument("--target-accept", type=float, default=d.target_accept)
+    f.add_argument("--e-population", choices=E_POPULATIONS, default=d.e_population,
+                   help="population of e: censored Student-t with a point mass at 0 (default) or Beta (v2)")
     f.add_argument("--outlier-rule", choices=("none", "3sigma"), default="none")
     f.add_argument("--no-robust", action="store_true", help="plain Beta population (no contamination component)")
     f.add_argument("--overwrite", action="store_true", help="replace an existing output file")
@@ -798,10 +918,17 @@ def run_cli(args):
         print(f"error: {out} exists; a new fit is a new version (or pass --overwrite)", file=sys.stderr)
         return 2
     settings = Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
+                        target_accept=args.target_accept, e_population=args.e_population,
                         robust=not args.no_robust, outlier_rule=args.outlier_rule)
+    version = args.version
+    if version is None:  # the version the file name claims, else one above the folder's highest
+        from .priors import _FILE_RE, versions_in
+
+        named = _FILE_RE.match(out.name)
+        version = int(named["version"]) if named else max(versions_in(out.parent), default=0) + 1
     try:
         result = fit(settings=settings)
-        write_prior_file(result, out, version=args.version, created=args.created)
+        write_prior_file(result, out, version=version, created=args.created)
     except RecordError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

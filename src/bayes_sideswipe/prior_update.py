@@ -192,6 +192,7 @@ def update(tests_csv, *, priors_dir, settings=None, created=None, allow_unreliab
     if target.exists():
         raise RecordError(f"{target}: exists; a published version is never overwritten")
 
+    model_note = model_change_note(P.load_priors(versions[previous]), settings) if previous else None
     result = H.fit(settings=settings, added=added, progress=progress)
     problems = H.diagnostics_problems(result["diagnostics"], min_ess=min_ess)
     if problems and not allow_unreliable:
@@ -224,7 +225,23 @@ def update(tests_csv, *, priors_dir, settings=None, created=None, allow_unreliab
         raise
     P.load_priors(target)
     return {"path": target, "version": version, "previous_version": previous, "result": result,
-            "document": document, "problems": problems, "database": database}
+            "document": document, "problems": problems, "database": database, "model_note": model_note}
+
+
+def model_change_note(previous, settings):
+    """A note when the refit's e population differs from the previous hierarchical version's (else None).
+
+    A version's shift should be the new tests', not a change of model.
+    """
+    from . import hierarchical as H
+
+    if not previous["name"].startswith(H.HIER_NAME):
+        return None
+    was = "censored" if "censored" in previous["fit_method"] else "beta"
+    if was == settings.e_population:
+        return None
+    return (f"v{previous['prior_version']} was fitted with the {was} e population, this update uses "
+            f"{settings.e_population}: the shift includes that change of model (--e-population {was} keeps it)")
 
 
 def _rounded(value):
@@ -437,6 +454,9 @@ def add_cli_arguments(parser):
     u.add_argument("--chains", type=int, default=d.chains)
     u.add_argument("--warmup", type=int, default=d.warmup)
     u.add_argument("--draws", type=int, default=d.draws)
+    u.add_argument("--target-accept", type=float, default=d.target_accept)
+    u.add_argument("--e-population", choices=H.E_POPULATIONS, default=d.e_population,
+                   help="population of e (default censored; 'beta' is v2's model)")
     u.add_argument("--min-ess", type=float, default=400.0, help="smallest acceptable ESS (default 400)")
     u.add_argument("--allow-unreliable", action="store_true",
                    help="write even if R-hat > 1.01, divergences or low ESS (recorded in the file)")
@@ -466,10 +486,13 @@ def run_cli(args):
         return H.run_cli(args)
     try:
         if command == "update":
-            settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws)
+            settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
+                                  target_accept=args.target_accept, e_population=args.e_population)
             out = update(args.tests, priors_dir=args.priors_dir, settings=settings, created=args.created,
                          allow_unreliable=args.allow_unreliable, min_ess=args.min_ess)
             d = out["result"]["diagnostics"]
+            if out["model_note"]:
+                print(f"NOTE: {out['model_note']}", file=sys.stderr)
             if out["problems"]:
                 print("WARNING: UNRELIABLE FIT written on request (--allow-unreliable): " + "; ".join(out["problems"]),
                       file=sys.stderr)

@@ -85,7 +85,8 @@ PRIOR_NAME = "iihs-appendix2"
 
 PRIOR_FAMILIES = (PRIOR_NAME, "iihs-hierarchical")
 """Stems of all prior files. One version sequence runs across them: v1 is
-``iihs-appendix2-v1``, v2 ``iihs-hierarchical-v2``, an update writes v3..."""
+``iihs-appendix2-v1``, v2 ``iihs-hierarchical-v2`` (Beta e population), v3
+``iihs-hierarchical-v3`` (censored e population), an update writes v4..."""
 
 DEFAULT_CREATED = "2026-12-13"
 """Fixed ``created`` date of v1, so that regeneration is byte-identical."""
