@@ -28,12 +28,12 @@ For test ``i`` in group ``g`` (0 = sideswipe, 1 = non-sideswipe),
 
 Choices, stated:
 
-* ``e`` is **censored**: 15 of the 41 tests have e = 0 in Appendix 2, so the
+* ``e`` is **censored**: 13 of the 41 tests have e = 0 in Appendix 2, so the
   population has a point mass at 0 (probability ``P(raw < 0)``) and a smooth
   density above. Non-centred (``z[i]``), so a test at e = 0 does not tie its
   latent to the population scale: the Beta population of v2 made a funnel
   there (R-hat 1.09 for its concentration at 4 x (500 + 1000) draws, where
-  the censored one gives 1.005; docs/hierarchical.md). Student-t(4) ``z`` is
+  the censored one gives at most 1.005; docs/hierarchical.md). Student-t(4) ``z`` is
   the robust population of e (CF11006, e = 0.555, sits in its tail).
 
 * ``d``, ``phi`` and ``Gamma`` are **fixed at the printed values** (the
@@ -394,7 +394,7 @@ def _censored_population(g, gf, n, n_fitted, n_groups, robust):
     """Per-test ``e`` from a censored (Student-t or Normal) population, non-centred.
 
     ``raw = m[g] + s[g] z``, ``e = clip(raw, 0, 1)``: a point mass at ``e = 0``
-    (15 of the 41 barrier tests have e = 0 in Appendix 2) and a smooth density
+    (13 of the 41 barrier tests have e = 0 in Appendix 2) and a smooth density
     above it. Non-centred, so a test pinned at 0 does not couple its latent to
     the population scale (the funnel that made the Beta population mix slowly).
     """
