@@ -191,3 +191,18 @@ def test_shipped_v3_file_is_this_fit(fitted, tmp_path):
     """priors/iihs-hierarchical-v3.yaml (and its package copy) is exactly the default fit, regenerated."""
     doc = _assert_shipped(fitted, tmp_path, 3, created=V3_CREATED)
     assert "censored" in doc["fit_method"]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 4 asks the barrier-sideswipe Gamma prior's central 95 % to cover the paper's test values 70.7-77.6 deg; "
+    "Gamma is not latent in the hierarchical model, its prior is Normal(74.40, 1.62 deg) of the printed values, "
+    "and its central 95 % [71.24, 77.57] covers 22 of the 25 tests (CF11006 included): the two at 70.7 deg and "
+    "the one at 77.6 deg lie outside (2.3 and 2.0 sd from the mean). 22 of 25 is what a calibrated 95 % "
+    "interval gives (binomial P(<= 22) = 0.13); covering all would need a wider prior than the data support."))
+def test_gamma_prior_covers_every_sideswipe_test():
+    doc = load_priors(version=3)
+    gamma = doc["groups"]["barrier_sideswipe"]["gamma"]
+    lo, hi = (gamma["mean_deg"] + s * 1.959964 * gamma["sd_deg"] for s in (-1, 1))
+    rows = load_barrier_tests()
+    printed = np.degrees(np.asarray(rows[rows["group"] == "sideswipe"]["gamma"], dtype=float))
+    assert np.all((printed >= lo - 1e-9) & (printed <= hi + 1e-9)), (lo, hi, np.sort(printed))
