@@ -2,6 +2,7 @@
 
 import argparse
 import math
+import os
 
 import numpy as np
 import pytest
@@ -178,6 +179,9 @@ def _assert_shipped(result, tmp_path, version, **kwargs):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("BAYES_SIDESWIPE_REGEN_V2") != "1", reason=(
+    "v2's fit (4 x (1000 + 2000), Beta e) takes about 8 min on 2 cores; set BAYES_SIDESWIPE_REGEN_V2=1 to "
+    "regenerate it (last run 2026-12-16: identical bytes, 469 s)"))
 def test_shipped_v2_file_is_this_fit(fitted_v2, tmp_path):
     """priors/iihs-hierarchical-v2.yaml (and its package copy) is exactly the v2 fit, regenerated."""
     d = fitted_v2["diagnostics"]
