@@ -40,17 +40,20 @@ def _report(label, seconds, result):
 
 
 def main(argv=None):
+    from bayes_sideswipe import hierarchical as H  # no JAX at import: the device count below can still be set
+
+    d = H.Settings()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--chains", type=int, default=4)
-    parser.add_argument("--warmup", type=int, default=500)
-    parser.add_argument("--draws", type=int, default=1000)
-    parser.add_argument("--e-population", default="censored", choices=("censored", "beta"),
+    parser.add_argument("--chains", type=int, default=d.chains)
+    parser.add_argument("--warmup", type=int, default=d.warmup)
+    parser.add_argument("--draws", type=int, default=d.draws)
+    parser.add_argument("--e-population", default=d.e_population, choices=H.E_POPULATIONS,
                         help="censored (default, v3) or beta (v2: --warmup 1000 --draws 2000 --target-accept 0.9)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument("--chain-method", default="sequential", choices=("sequential", "parallel", "vectorized"))
     parser.add_argument("--devices", type=int, default=None,
                         help="host devices for 'parallel' (default: one per chain; fewer makes numpyro run sequentially)")
-    parser.add_argument("--target-accept", type=float, default=0.8)
+    parser.add_argument("--target-accept", type=float, default=d.target_accept)
     parser.add_argument("--runs", type=int, default=2, help="runs per command: the first may compile (default 2)")
     parser.add_argument("--skip-fit", action="store_true")
     parser.add_argument("--skip-update", action="store_true")
@@ -64,7 +67,6 @@ def main(argv=None):
     import shutil
     from pathlib import Path
 
-    from bayes_sideswipe import hierarchical as H
     from bayes_sideswipe import prior_update as U
     from bayes_sideswipe.priors import REPO_PRIORS_DIR
 

@@ -630,8 +630,8 @@ def influence(result, *, top=10):
     from .priors import _r
 
     s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in result["samples"].items()}
-    censored = "e_scale" in s
-    robust = "mu_w" in s
+    censored = result["settings"].e_population == "censored"
+    robust = result["settings"].robust
     latent = [("e_test", "mu_test", result["rows"]["test_id"], [GROUP_NAMES.index(g) for g in result["rows"]["group"]])]
     if result.get("fitted") is not None:
         latent.append(("e_fitted", "mu_fitted", result["fitted"]["test_id"], list(result["fitted"]["fit_group"])))
