@@ -1,7 +1,7 @@
 """Benchmark: wall time of ``priors fit`` and of ``priors update`` with 10 new tests, with ESS and R-hat.
 
     PYTHONPATH=src python bench/bench_priors_fit.py [--chains 4 --warmup 500 --draws 1000]
-        [--e-population censored|beta] [--target-accept 0.8]
+        [--e-population censored|beta] [--ns-mu near_one|beta] [--target-accept 0.8]
         [--chain-method sequential|parallel|vectorized] [--skip-fit] [--skip-update] [--tests FILE]
 
 Each timed call runs twice: the first may compile (cold persistent cache), the
@@ -49,6 +49,8 @@ def main(argv=None):
     parser.add_argument("--draws", type=int, default=d.draws)
     parser.add_argument("--e-population", default=d.e_population, choices=H.E_POPULATIONS,
                         help="censored (default, v3) or beta (v2: --warmup 1000 --draws 2000 --target-accept 0.9)")
+    parser.add_argument("--ns-mu", default=d.ns_mu, choices=H.NS_MU_MODELS,
+                        help="non-sideswipe mu/mu0: near_one (default, from v4) or beta (v2, v3)")
     parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument("--chain-method", default="sequential", choices=("sequential", "parallel", "vectorized"))
     parser.add_argument("--devices", type=int, default=None,
@@ -75,7 +77,7 @@ def main(argv=None):
 
     settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
                           chain_method=args.chain_method, target_accept=args.target_accept,
-                          e_population=args.e_population)
+                          e_population=args.e_population, ns_mu=args.ns_mu)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus; settings: {settings}")
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)

@@ -20,7 +20,7 @@ V3_CREATED = "2026-12-16"  # the date written into the shipped v3 file
 
 @pytest.fixture(scope="module")
 def fitted():
-    return H.fit()  # the default settings (= v3): 4 chains x (500 + 1000), censored e, robust, all 41 tests
+    return H.fit(settings=H.V3_SETTINGS)  # v3: 4 chains x (500 + 1000), censored e, robust, Beta NS mu_frac, 41 tests
 
 
 @pytest.fixture(scope="module")
@@ -131,9 +131,42 @@ def test_prior_file_round_trip_and_deterministic(fitted, tmp_path):
     assert list(tmp_path.iterdir()) == [a, b] or sorted(tmp_path.iterdir()) == sorted([a, b])  # no temp files left
 
 
+@pytest.fixture(scope="module")
+def small_fit():
+    return H.fit(settings=SMALL)  # the default model (near-one non-sideswipe mu_frac), short chains
+
+
+def test_near_one_transform_is_the_beta_1_b_quantile():
+    """mu_frac = 1 - 0.03 F^-1(v; Beta(1, b)): the inverse CDF the non-centred latent goes through."""
+    from scipy import stats
+
+    v = np.linspace(0.001, 0.999, 41)
+    for b in (0.3, 1.0, 2.0, 12.0):
+        expected = 1.0 - (1.0 - H.MU_NS_LOW) * stats.beta(1.0, b).ppf(v)
+        np.testing.assert_allclose(np.asarray(H._near_one(v, b)), expected, rtol=0, atol=1e-12)
+        mean, conc = H._near_one_moments(b)
+        draws = 1.0 - (1.0 - H.MU_NS_LOW) * stats.beta(1.0, b).rvs(200000, random_state=1)
+        assert mean == pytest.approx(draws.mean(), abs=2e-4)
+        assert mean * (1 - mean) / (conc + 1) == pytest.approx(draws.var(), rel=0.03)
+
+
 @pytest.mark.slow
-def test_fit_is_bit_for_bit_reproducible():
-    one, two = H.fit(settings=SMALL), H.fit(settings=SMALL)
+def test_default_model_keeps_non_sideswipe_mu_frac_near_one(small_fit):
+    """From v4 every non-sideswipe test, and the group's predictive, lies in [0.97, 1]; sideswipe is untouched."""
+    groups = np.asarray(small_fit["groups"])
+    mu = small_fit["samples"]["mu_frac"]
+    assert mu[..., groups == "non_sideswipe"].min() >= H.MU_NS_LOW and mu.max() <= 1.0
+    assert mu[..., groups == "sideswipe"].min() < 0.9  # the sideswipe Beta still spans the paper's 0.77-0.95
+    ns = small_fit["predictive"]["non_sideswipe"]["mu_frac"]
+    assert ns.min() >= H.MU_NS_LOW and 0.98 < ns.mean() < 1.0
+    assert "mu_ns_b" in small_fit["diagnostics"]["population"]
+    rows = H.influence(small_fit)["barrier_non_sideswipe"]
+    assert rows and all(np.isfinite([r["mu_frac_mean_shift"], r["pareto_k"]]).all() for r in rows)
+
+
+@pytest.mark.slow
+def test_fit_is_bit_for_bit_reproducible(small_fit):
+    one, two = small_fit, H.fit(settings=SMALL)
     assert H.draws_digest(one) == H.draws_digest(two)
     for group in H.GROUP_NAMES:
         for q in ("e", "mu_frac"):

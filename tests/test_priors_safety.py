@@ -93,6 +93,12 @@ def test_default_update_with_handwritten_tests_passes_the_gate(handwritten_updat
     print("diagnostics", {k: v for k, v in d.items() if k != "population"}, "notes", notes)
     assert out["problems"] == [] and "unreliable" not in out["document"]["diagnostics"]
     assert d["max_r_hat"] <= 1.01 and d["min_ess"] >= 400 and d["divergences"] == 0
+    assert not any("retried" in n for n in notes) and "retried" not in out["document"]["diagnostics"]  # first run
+    # The near-one non-sideswipe model (default from v4) keeps every non-sideswipe test in [0.97, 1].
+    ns = [j for j, g in enumerate(out["result"]["groups"]) if g == "non_sideswipe"]
+    mu = out["result"]["samples"]["mu_frac"][..., ns]
+    assert mu.min() >= 0.97 and mu.max() <= 1.0
+    assert "--ns-mu beta keeps it" in out["model_note"]  # v3 had the Beta; the note says the model changed
     assert out["document"]["added_tests"] == [f"LAB-10{i}" for i in range(1, 6)]
     assert_consistent(folder)
 

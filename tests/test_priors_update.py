@@ -113,11 +113,17 @@ def test_optional_provenance_keys_are_validated(tmp_path, edit, message):
 
 def test_update_says_when_the_model_changes():
     v2, v3 = P.load_priors(version=2), P.load_priors(version=3)
-    censored, beta = H.Settings(), H.Settings(e_population="beta")
+    censored, beta = H.V3_SETTINGS, H.V2_SETTINGS
     assert U.model_change_note(v3, censored) is None and U.model_change_note(v2, beta) is None
     assert "v2 was fitted with the beta e population, this update uses censored" in U.model_change_note(v2, censored)
     assert "--e-population censored keeps it" in U.model_change_note(v3, beta)
     assert U.model_change_note(P.load_priors(version=1), censored) is None  # v1 is not a hierarchical fit
+    near_one = U.model_change_note(v3, H.Settings())  # the default from v4
+    assert "v3 was fitted with the beta non-sideswipe mu_frac model, this update uses near_one" in near_one
+    assert "--ns-mu beta keeps it" in near_one
+    both = U.model_change_note(v2, H.Settings())
+    assert "beta e population and the beta non-sideswipe mu_frac model" in both
+    assert "--e-population beta --ns-mu beta keeps it" in both
 
 
 def test_show_and_diff_of_shipped_versions(tmp_path, capsys):

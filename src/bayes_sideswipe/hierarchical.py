@@ -16,7 +16,8 @@ For test ``i`` in group ``g`` (0 = sideswipe, 1 = non-sideswipe),
     e[i] = clip(m_e[g] + s_e[g] z[i], 0, 1),  z[i] ~ StudentT(4)   (censored; default from v3)
     m_e[g] = shared_e + tau_e * zg_e[g],  shared_e ~ N(0.10, 0.20), tau_e ~ HalfNormal(0.10)
     s_e[g] ~ HalfNormal(0.30)
-    mu_frac[i] ~ (1 - w) Beta(m[g] c[g], (1 - m[g]) c[g]) + w Uniform(0, 1)
+    mu_frac[i] ~ (1 - w) Beta(m[g] c[g], (1 - m[g]) c[g]) + w Uniform(0, 1)        (sideswipe groups)
+    mu_frac[i] = 1 - 0.03 u[i],  u[i] ~ Beta(1, b[g]),  log b[g] ~ N(log 2, 1)       (non-sideswipe; from v4)
     logit m[g] = shared + tau * zg[g]   (group means partially pooled)
     shared ~ N(logit 0.9, 1.5), tau ~ HalfNormal(1), log c[g] ~ N(log 8, 1.5), zg[g] ~ N(0, 1), w ~ Beta(1, 19)
     k[i] ~ TruncatedNormal(1.4 m, 0.12 m, [1.0, 1.9])   (radius of gyration)
@@ -41,11 +42,18 @@ Choices, stated:
   per test, letting phi float as well as e, mu/mu0 and k would leave a
   ridge (phi and k trade off in Omega); the prior on k already carries the
   missing-inertia uncertainty.
-* Non-sideswipe ``mu_frac`` is **latent like the sideswipe one** (its own
-  Beta population), not pinned at ``mu = mu0``: a prior file must give a
-  Beta with sd > 0 for every group, and the fit shows how close to 1 the
-  data put it. (:func:`bayes_sideswipe.inference.model` uses mu = mu0 for the
-  non-sideswipe group anyway; this Beta is then only a report.)
+* Non-sideswipe ``mu_frac`` is **near, not at, 1** (default from v4,
+  ``ns_mu="near_one"``): on the paper's 97 % support [0.97, 1] as
+  ``1 - 0.03 u``, ``u ~ Beta(1, b)``, the law
+  :func:`bayes_sideswipe.inference.model` samples for a non-sideswipe
+  crash. Non-centred: ``u = 1 - (1 - v)^(1/b)`` of a Uniform latent ``v``.
+  v2 and v3 (``ns_mu="beta"``) gave the group a Beta on [0, 1] like the
+  sideswipe one; its fitted b < 1 put a pole at mu/mu0 = 1, and a test at
+  0.974 (CEN1205) traded its mu/mu0 against its radius of gyration across
+  that pole: the default update with hand-written tests failed the gate
+  (R-hat 1.021, ESS 125; issue 15). The group's ``mu_mean``/``mu_conc``
+  are then the mean and Beta concentration this law implies, and the prior
+  file's Beta is fitted to its predictive draws by moments.
 * Populations are Beta on the natural scale (mean/concentration), not
   logit-normal: many tests sit at e = 0, which a logit scale turns into a
   huge spread (a tried logit-Student-t model gave a sideswipe e predictive
@@ -89,6 +97,7 @@ from pathlib import Path
 
 from ._io import write_text_atomic
 from .errors import RecordError
+from .priors import MU_NS_LOW
 
 GROUP_NAMES = ("sideswipe", "non_sideswipe")
 VEHICLE_GROUP_NAMES = ("vehicle_sideswipe", "vehicle_non_sideswipe")
@@ -104,6 +113,9 @@ HIER_NAME = "iihs-hierarchical"
 E_HYPER = (math.log(0.12 / 0.88), 1.5, 1.0, math.log(8.0), 1.5)
 MU_HYPER = (math.log(0.9 / 0.1), 1.5, 1.0, math.log(8.0), 1.5)
 W_PRIOR = (1.0, 19.0)  # contamination weight ~ Beta(1, 19): prior mean 5 %
+# Near-one non-sideswipe mu_frac (default from v4): log b ~ N(log 2, 1), b of u ~ Beta(1, b); mean u = 1/(1+b).
+NS_LOG_B_PRIOR = (math.log(2.0), 1.0)
+NS_MU_MODELS = ("near_one", "beta")
 # Censored population for e (default from v3): raw e ~ StudentT(nu, m[g], s[g]) (Normal if not robust), e = clip(raw, 0, 1).
 E_CENSORED_HYPER = (0.10, 0.20, 0.10, 0.30)  # shared mean ~ N(loc, sd); tau ~ HalfNormal(sd); scale ~ HalfNormal(sd)
 E_CENSORED_NU = 4.0
@@ -112,10 +124,10 @@ MU_SITES = ("mu_shared", "mu_tau", "mu_mean", "mu_conc")
 
 
 def population_sites(settings):
-    """Population-level sites reported in the diagnostics (they depend on the e population)."""
+    """Population-level sites reported in the diagnostics (they depend on the e and mu_frac populations)."""
     e = ("e_shared", "e_tau", "e_mean") + (("e_conc",) if settings.e_population == "beta" else ("e_scale",))
     robust = (("e_w", "mu_w") if settings.e_population == "beta" else ("mu_w",)) if settings.robust else ()
-    return e + MU_SITES + robust
+    return e + MU_SITES + (("mu_ns_b",) if settings.ns_mu == "near_one" else ()) + robust
 
 
 @dataclass(frozen=True)
@@ -135,10 +147,12 @@ class Settings:
     fitted_sd_e: float = FITTED_SD[0]  # used only by tests entering through fitted e, mu_frac
     fitted_sd_mu_frac: float = FITTED_SD[1]
     e_population: str = "censored"  # or "beta" (v2); see :func:`model`
+    ns_mu: str = "near_one"  # non-sideswipe mu_frac: "near_one" (from v4) or "beta" (v2, v3); see :func:`model`
 
 
 # The settings v2 (iihs-hierarchical-v2.yaml) was fitted with; its regeneration test uses them.
-V2_SETTINGS = Settings(warmup=1000, draws=2000, target_accept=0.9, e_population="beta")
+V2_SETTINGS = Settings(warmup=1000, draws=2000, target_accept=0.9, e_population="beta", ns_mu="beta")
+V3_SETTINGS = Settings(ns_mu="beta")  # and iihs-hierarchical-v3.yaml's
 
 
 def three_sigma_outliers(df):
@@ -364,8 +378,14 @@ def population_log_density(x, mean, conc, w):
     return logsumexp(jnp.stack([jnp.log1p(-w) + beta, jnp.log(w) + 0.0 * x]), axis=0)
 
 
-def _beta_population(q, hyper, g, gf, n, n_fitted, n_groups, robust):
-    """Per-test ``q`` (and ``q`` of fitted-only tests) from a (contaminated) Beta population, centred."""
+def _beta_population(q, hyper, g, gf, n, n_fitted, n_groups, robust, near_one=None):
+    """Per-test ``q`` (and ``q`` of fitted-only tests) from a (contaminated) Beta population, centred.
+
+    ``near_one`` (mu_frac only): a boolean per group; those groups' tests are
+    ``1 - (1 - MU_NS_LOW) u``, ``u ~ Beta(1, b[g])``, non-centred through the
+    inverse CDF of a Uniform latent (see :func:`_near_one`), and their
+    ``mean``/``conc`` are the ones that law implies.
+    """
     import jax
     import jax.numpy as jnp
     import numpyro
@@ -375,19 +395,51 @@ def _beta_population(q, hyper, g, gf, n, n_fitted, n_groups, robust):
     shared = numpyro.sample(f"{q}_shared", dist.Normal(loc0, shared_sd))
     tau = numpyro.sample(f"{q}_tau", dist.HalfNormal(tau_sd))
     zg = numpyro.sample(f"{q}_zg", dist.Normal(0.0, 1.0).expand([n_groups]).to_event(1))
-    mean = numpyro.deterministic(f"{q}_mean", jax.nn.sigmoid(shared + tau * zg))
+    mean = jax.nn.sigmoid(shared + tau * zg)
     log_conc = numpyro.sample(f"{q}_log_conc", dist.Normal(conc_loc, conc_sd).expand([n_groups]).to_event(1))
-    conc = numpyro.deterministic(f"{q}_conc", jnp.exp(log_conc))
+    conc = jnp.exp(log_conc)
+    b = None
+    if near_one is not None:
+        near_one = jnp.asarray(near_one)
+        log_b = numpyro.sample(f"{q}_ns_log_b", dist.Normal(*NS_LOG_B_PRIOR).expand([n_groups]).to_event(1))
+        b = numpyro.deterministic(f"{q}_ns_b", jnp.exp(log_b))
+        ns_mean, ns_conc = _near_one_moments(b)
+        mean, conc = jnp.where(near_one, ns_mean, mean), jnp.where(near_one, ns_conc, conc)
+    mean = numpyro.deterministic(f"{q}_mean", mean)
+    conc = numpyro.deterministic(f"{q}_conc", conc)
     w = numpyro.sample(f"{q}_w", dist.Beta(*W_PRIOR)) if robust else None
-    with numpyro.plate("tests", n):
-        x = numpyro.sample(f"{q}_test", dist.Uniform(0.0, 1.0))  # density via the factor below
-        numpyro.factor(f"{q}_population", population_log_density(x, mean[g], conc[g], w))
-    xf = None
-    if n_fitted:  # tests known only by their reported fitted e, mu_frac
-        with numpyro.plate("fitted_tests", n_fitted):
-            xf = numpyro.sample(f"{q}_fitted", dist.Uniform(0.0, 1.0))
-            numpyro.factor(f"{q}_population_fitted", population_log_density(xf, mean[gf], conc[gf], w))
+
+    def per_test(site, factor, plate, size, groups):
+        with numpyro.plate(plate, size):
+            if b is None:
+                x = numpyro.sample(site, dist.Uniform(0.0, 1.0))  # density via the factor below
+                numpyro.factor(factor, population_log_density(x, mean[groups], conc[groups], w))
+                return x
+            v = numpyro.sample(f"{site}_v", dist.Uniform(0.0, 1.0))
+            ns = near_one[groups]
+            # Beta population where sideswipe; where near one the Uniform latent's own density is the prior.
+            numpyro.factor(factor, jnp.where(ns, 0.0, population_log_density(v, mean[groups], conc[groups], w)))
+            return numpyro.deterministic(site, jnp.where(ns, _near_one(v, b[groups]), v))
+
+    x = per_test(f"{q}_test", f"{q}_population", "tests", n, g)
+    xf = (per_test(f"{q}_fitted", f"{q}_population_fitted", "fitted_tests", n_fitted, gf)  # known by fitted e, mu
+          if n_fitted else None)
     return x, xf
+
+
+def _near_one(v, b):
+    """``1 - (1 - MU_NS_LOW) u`` with ``u = F^-1(v)`` of Beta(1, b): ``u = 1 - (1 - v)^(1/b)`` (pure)."""
+    import jax.numpy as jnp
+
+    return 1.0 - (1.0 - MU_NS_LOW) * -jnp.expm1(jnp.log1p(-v) / b)
+
+
+def _near_one_moments(b):
+    """Mean and Beta concentration ``m (1 - m) / var - 1`` of ``1 - (1 - MU_NS_LOW) u``, u ~ Beta(1, b)."""
+    width = 1.0 - MU_NS_LOW
+    mean = 1.0 - width / (1.0 + b)
+    var = width**2 * b / ((1.0 + b) ** 2 * (2.0 + b))
+    return mean, mean * (1.0 - mean) / var - 1.0
 
 
 def _censored_population(g, gf, n, n_fitted, n_groups, robust):
@@ -420,7 +472,7 @@ def _censored_population(g, gf, n, n_fitted, n_groups, robust):
     return x, xf
 
 
-def model(data, robust=True, e_population="censored"):
+def model(data, robust=True, e_population="censored", ns_mu="near_one"):
     """numpyro model (see the module docstring)."""
     import jax
     import jax.numpy as jnp
@@ -437,7 +489,9 @@ def model(data, robust=True, e_population="censored"):
         per_test["e"], per_fitted["e"] = _censored_population(g, gf, n, n_fitted, n_groups, robust)
     else:
         per_test["e"], per_fitted["e"] = _beta_population("e", E_HYPER, g, gf, n, n_fitted, n_groups, robust)
-    per_test["mu"], per_fitted["mu"] = _beta_population("mu", MU_HYPER, g, gf, n, n_fitted, n_groups, robust)
+    near_one = [name.endswith("non_sideswipe") for name in FIT_GROUPS[:n_groups]] if ns_mu == "near_one" else None
+    per_test["mu"], per_fitted["mu"] = _beta_population("mu", MU_HYPER, g, gf, n, n_fitted, n_groups, robust,
+                                                        near_one)
     e = numpyro.deterministic("e", per_test["e"])
     mu_frac = numpyro.deterministic("mu_frac", per_test["mu"])
     loc, sd, lo, hi = K_PRIOR
@@ -477,7 +531,10 @@ def fit(df=None, settings=Settings(), *, added=None, progress=False):
     data = model_data(rows, fitted, n_groups=n_groups, fitted_sd=(settings.fitted_sd_e, settings.fitted_sd_mu_frac))
     if settings.e_population not in E_POPULATIONS:
         raise RecordError(f"e_population: expected one of {E_POPULATIONS}, got {settings.e_population!r}")
-    kernel = NUTS(functools.partial(model, robust=settings.robust, e_population=settings.e_population),
+    if settings.ns_mu not in NS_MU_MODELS:
+        raise RecordError(f"ns_mu: expected one of {NS_MU_MODELS}, got {settings.ns_mu!r}")
+    kernel = NUTS(functools.partial(model, robust=settings.robust, e_population=settings.e_population,
+                                    ns_mu=settings.ns_mu),
                   target_accept_prob=settings.target_accept,
                   dense_mass=settings.dense_mass)
     # Always the progress-bar loop (see inference.build_mcmc): the display must not change the draws.
@@ -544,7 +601,8 @@ def predictive(samples, settings):
     """Posterior-predictive ``e`` and ``mu_frac`` of a NEW test of each group (NumPy RNG seeded by ``seed``).
 
     Each draw takes a group mean and concentration from a random posterior
-    draw and a value from that group's Beta. The robust model's uniform
+    draw and a value from that group's Beta (near-one non-sideswipe groups:
+    ``1 - (1 - MU_NS_LOW) u``, u ~ Beta(1, b) of that draw). The robust model's uniform
     contamination component is what absorbs outlying tests (CF11006); a new
     test is drawn from the population proper, not from the contamination.
     """
@@ -564,6 +622,10 @@ def predictive(samples, settings):
             if q == "e" and censored:
                 z = rng.standard_t(E_CENSORED_NU, n) if settings.robust else rng.standard_normal(n)
                 draw[key] = np.clip(flat["e_mean"][idx, gi] + flat["e_scale"][idx, gi] * z, 0.0, 1.0)
+                continue
+            if q == "mu" and "mu_ns_b" in samples and name.endswith("non_sideswipe"):
+                b = samples["mu_ns_b"].reshape(-1, samples["mu_ns_b"].shape[-1])[idx, gi]
+                draw[key] = 1.0 - (1.0 - MU_NS_LOW) * rng.beta(1.0, b)
                 continue
             m, c = flat[f"{q}_mean"][idx, gi], flat[f"{q}_conc"][idx, gi]
             draw[key] = rng.beta(m * c, (1.0 - m) * c)
@@ -596,6 +658,15 @@ def _population_log_density_np(x, mean, conc, w):
 
     beta = stats.beta.logpdf(x, mean * conc, (1.0 - mean) * conc)
     return beta if w is None else np.logaddexp(np.log1p(-w) + beta, np.log(w))
+
+
+def _near_one_log_density_np(x, b):
+    """log density of ``x = 1 - (1 - MU_NS_LOW) u``, u ~ Beta(1, b) (draws along axis 0)."""
+    import numpy as np
+    from scipy import stats
+
+    width = 1.0 - MU_NS_LOW
+    return stats.beta.logpdf(np.clip((1.0 - x) / width, 0.0, 1.0 - 1e-12), 1.0, b) - np.log(width)
 
 
 def _censored_log_density_np(x, mean, scale, robust):
@@ -642,8 +713,10 @@ def influence(result, *, top=10):
                       if censored else
                       _population_log_density_np(s[e_site][:, j], s["e_mean"][:, g], s["e_conc"][:, g],
                                                  s["e_w"] if robust else None))
-                     + _population_log_density_np(s[mu_site][:, j], s["mu_mean"][:, g], s["mu_conc"][:, g],
-                                                  s["mu_w"] if robust else None))
+                     + (_near_one_log_density_np(s[mu_site][:, j], s["mu_ns_b"][:, g])
+                        if "mu_ns_b" in s and FIT_GROUPS[g].endswith("non_sideswipe") else
+                        _population_log_density_np(s[mu_site][:, j], s["mu_mean"][:, g], s["mu_conc"][:, g],
+                                                   s["mu_w"] if robust else None)))
             log_w, k_hat = array_stats.psislw(-log_p, r_eff=1.0)
             w = np.exp(log_w - np.max(log_w))
             w /= w.sum()
@@ -710,6 +783,9 @@ def fit_method_text(settings):
         pops = (f"(e: censored {t} population per group, e = clip(raw, 0, 1), a point mass at e = 0, group means "
                 f"partially pooled, non-centred; mu_frac: {pop} population per group, mean/concentration, logit "
                 "group means partially pooled)")
+        if settings.ns_mu == "near_one":
+            pops = pops[:-1] + (f"; non-sideswipe groups: mu_frac = 1 - {1 - MU_NS_LOW:.2f} u, u ~ Beta(1, b[g]), "
+                                f"log b ~ N(log 2, 1), non-centred by the inverse CDF of a Uniform latent)")
     else:
         pops = (f"({pop} population per group, mean/concentration; logit group means partially pooled to a shared "
                 "mean)")
@@ -795,10 +871,12 @@ def prior_document(result, *, version=2, created="2026-12-13", package_version=N
 
 def _settings_record(result):
     """Settings as written: the fitted-parameter sds only where some test entered through them, the e
-    population unless it is v2's Beta (v2 has neither)."""
+    population unless it is v2's Beta (v2 has neither), the non-sideswipe mu_frac model unless v2/v3's Beta."""
     record = asdict(result["settings"])
     if record["e_population"] == "beta":  # v2 predates the choice
         record.pop("e_population")
+    if record["ns_mu"] == "beta":  # v2 and v3 predate it
+        record.pop("ns_mu")
     if result.get("fitted") is None:
         record.pop("fitted_sd_e")
         record.pop("fitted_sd_mu_frac")
@@ -900,6 +978,9 @@ def add_fit_parser(sub):
     f.add_argument("--target-accept", type=float, default=d.target_accept)
     f.add_argument("--e-population", choices=E_POPULATIONS, default=d.e_population,
                    help="population of e: censored Student-t with a point mass at 0 (default) or Beta (v2)")
+    f.add_argument("--ns-mu", choices=NS_MU_MODELS, default=d.ns_mu,
+                   help="non-sideswipe mu/mu0: 1 - 0.03 u, u ~ Beta(1, b) (near_one, default from v4) or a Beta on "
+                        "[0, 1] (beta: regenerates v2 and v3)")
     f.add_argument("--outlier-rule", choices=("none", "3sigma"), default="none")
     f.add_argument("--no-robust", action="store_true", help="plain Beta population (no contamination component)")
     f.add_argument("--overwrite", action="store_true", help="replace an existing output file")
@@ -918,7 +999,7 @@ def run_cli(args):
         print(f"error: {out} exists; a new fit is a new version (or pass --overwrite)", file=sys.stderr)
         return 2
     settings = Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                        target_accept=args.target_accept, e_population=args.e_population,
+                        target_accept=args.target_accept, e_population=args.e_population, ns_mu=args.ns_mu,
                         robust=not args.no_robust, outlier_rule=args.outlier_rule)
     version = args.version
     if version is None:  # the version the file name claims, else one above the folder's highest

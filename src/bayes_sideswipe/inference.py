@@ -28,6 +28,7 @@ from jax.scipy.stats import norm as jnorm
 from scipy import stats
 
 from . import pim, trajectory
+from .priors import MU_NS_LOW
 
 SIDESWIPE_GROUPS = ("barrier_sideswipe", "vehicle_sideswipe")
 PRIOR_SIDESWIPE_WEIGHT = 0.5
@@ -36,10 +37,6 @@ so that the evidence, not the analyst, decides (the paper's Discussion)."""
 
 ANGLE_KINDS = ("departure_angle",)
 
-MU_NS_LOW = 0.97
-"""Lower end of a non-sideswipe test's ``mu/mu0``: the paper's 97 % rule (Data
-Analysis). Six of Appendix 2's 16 non-sideswipe barrier tests were fitted at
-97.4-99.3 %, the rest at 100 %."""
 
 UNCERTAIN_INPUTS = ("mass", "radius_of_gyration", "heading", "d", "phi")
 """Vehicle inputs a case may give with a standard uncertainty (schema 1.2)."""

@@ -466,19 +466,26 @@ def _discrepancy(document, added, draws, seed, previous, database_sha256):
 
 
 def model_change_note(previous, settings):
-    """A note when the refit's e population differs from the previous hierarchical version's (else None).
-
-    A version's shift should be the new tests', not a change of model.
+    """A note when the refit's model (e population, non-sideswipe mu_frac) differs from the previous
+    hierarchical version's (else None). A version's shift should be the new tests', not a change of model.
     """
     from . import hierarchical as H
 
     if not previous["name"].startswith(H.HIER_NAME):
         return None
-    was = "censored" if "censored" in previous["fit_method"] else "beta"
-    if was == settings.e_population:
+    method = previous["fit_method"]
+    was = {"e_population": "censored" if "censored" in method else "beta",
+           "ns_mu": "near_one" if "non-sideswipe groups: mu_frac = 1 -" in method else "beta"}
+    flags = {"e_population": "--e-population", "ns_mu": "--ns-mu"}
+    what = {"e_population": "e population", "ns_mu": "non-sideswipe mu_frac model"}
+    changed = [k for k in was if was[k] != getattr(settings, k)]
+    if not changed:
         return None
-    return (f"v{previous['prior_version']} was fitted with the {was} e population, this update uses "
-            f"{settings.e_population}: the shift includes that change of model (--e-population {was} keeps it)")
+    return (f"v{previous['prior_version']} was fitted with the "
+            + " and the ".join(f"{was[k]} {what[k]}" for k in changed) + ", this update uses "
+            + " and ".join(str(getattr(settings, k)) for k in changed)
+            + ": the shift includes that change of model ("
+            + " ".join(f"{flags[k]} {was[k]}" for k in changed) + " keeps it)")
 
 
 def _rounded(value):
@@ -799,6 +806,9 @@ def add_cli_arguments(parser):
     u.add_argument("--target-accept", type=float, default=d.target_accept)
     u.add_argument("--e-population", choices=H.E_POPULATIONS, default=d.e_population,
                    help="population of e (default censored; 'beta' is v2's model)")
+    u.add_argument("--ns-mu", choices=H.NS_MU_MODELS, default=d.ns_mu,
+                   help="non-sideswipe mu/mu0: 1 - 0.03 u, u ~ Beta(1, b) (near_one, default) or a Beta on [0, 1] "
+                        "(beta: v2's and v3's model)")
     u.add_argument("--min-ess", type=float, default=400.0, help="smallest acceptable ESS (default 400)")
     u.add_argument("--no-retry", action="store_true",
                    help="refuse a fit that fails the diagnostics at once (default: retry once with twice the warmup "
@@ -835,7 +845,8 @@ def run_cli(args):
     try:
         if command == "update":
             settings = H.Settings(seed=args.seed, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                                  target_accept=args.target_accept, e_population=args.e_population)
+                                  target_accept=args.target_accept, e_population=args.e_population,
+                                  ns_mu=args.ns_mu)
             out = update(args.tests, priors_dir=args.priors_dir, settings=settings, created=args.created,
                          allow_unreliable=args.allow_unreliable, min_ess=args.min_ess, retry=not args.no_retry,
                          log=lambda text: print(f"NOTE: {text}", file=sys.stderr),

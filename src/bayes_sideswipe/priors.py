@@ -77,6 +77,10 @@ import yaml
 from ._io import write_atomic
 from .errors import RecordError
 
+MU_NS_LOW = 0.97
+"""Lower end of a non-sideswipe test's ``mu/mu0``: the paper's 97 % rule (Data
+Analysis). Six of Appendix 2's 16 non-sideswipe barrier tests were fitted at
+97.4-99.3 %, the rest at 100 %."""
 GROUPS = ("barrier_sideswipe", "barrier_non_sideswipe", "vehicle_sideswipe", "vehicle_non_sideswipe")
 """The four groups, in the order they are written."""
 
