@@ -152,6 +152,21 @@ def test_sbc_on_dask_and_validate_on_an_executor(cases, cluster):
     assert table.median_kmh.iloc[0] != table.median_kmh.iloc[1]
 
 
+def test_sweep_serial_and_on_dask_give_the_same_rows(cluster, tmp_path, capsys):
+    """The hidden-effect sweep is a command on the same executors: one database, same bytes both ways."""
+    from bayes_sideswipe import sweep
+
+    jobs = sweep.jobs(["tire_impulse"], [1.0], 1, n_tests=8, chains=1, warmup=60, draws=60)
+    serial = sweep.run_sweep(jobs, batch.SerialExecutor())
+    mapped = sweep.run_sweep(jobs, cluster)
+    assert sweep.rows_csv(serial) == sweep.rows_csv(mapped)
+    assert serial[0]["flagged"] and serial[0]["rmse_after"] < serial[0]["rmse_before"]  # a real check ran
+    summary = sweep.summary_table(serial)
+    assert summary.splitlines()[1].split()[:3] == ["tire_impulse", "1.00", "1"]
+    with pytest.raises(Exception, match="unknown effect 'tyre'"):
+        sweep.jobs(["tyre"], [1.0], 1)
+
+
 def test_expand_cases_folders_globs_and_clashes(tmp_path, cases):
     folder = cases[0].parent
     assert batch.expand_cases([str(folder)]) == sorted(cases)

@@ -340,7 +340,7 @@ def build_parser():
     p = sub.add_parser("reproduce", help="reproduce IIHS test CF11002 (Table 2): measured vs predicted")
     p.set_defaults(func=_reproduce)
     add_reconstruct_arguments(sub.add_parser("reconstruct", help="posterior pre-impact speeds for a case file"))
-    from . import analysis, check_report, doe, prior_update, synthetic, video
+    from . import analysis, check_report, doe, prior_update, sweep, synthetic, video
 
     p = sub.add_parser("priors", help="population priors: hierarchical fit through the PIM likelihood (docs/hierarchical.md)")
     prior_update.add_cli_arguments(p)
@@ -353,6 +353,9 @@ def build_parser():
         "check", help="model criticism on crash tests: where PIM fails, which effect is missing, what to measure"))
     synthetic.add_cli_arguments(sub.add_parser(
         "synthetic", help="a synthetic barrier-test database, optionally with a hidden effect (for check)"))
+
+    sweep.add_cli_arguments(sub.add_parser(
+        "sweep", help="detection power of check against hidden-effect size on synthetic databases (serial or dask)"))
 
     video.main_args(sub.add_parser("video", help="post-impact Vx, Vy, Omega from a tracked overhead video (Figs. 5-8)"))
 

@@ -1,0 +1,172 @@
+"""Detection power of ``check`` against the size of a hidden effect, one task per database (issue 13).
+
+Each task: a synthetic database of barrier tests with one effect hidden in
+its truth (:func:`bayes_sideswipe.synthetic.generate`, ``nuisance`` "model" or
+"off"), then :func:`bayes_sideswipe.check.run_check` with every candidate
+(the built-in three and a user effect file). A row says whether the base
+model was flagged, the hidden effect ranked first, its confirming fit was
+kept (ELPD-LOO > 2 SE), the conclusion named it, the 90 % interval of its
+fitted size covered the truth, and the RMSE before and after. Size 0 (effect
+``none``) is the control: only "flagged" and "any kept" mean anything there.
+
+Tasks run on :mod:`bayes_sideswipe.batch`'s executors (serial, or dask with
+``--workers``/``--scheduler``); a task's numbers depend only on its job (the
+database seed is ``100 + seed``), so a sweep gives the same rows serially and
+on a cluster. ``bench/hidden_effect_sweep.py`` is this command.
+"""
+
+import csv
+import dataclasses
+import io
+import time
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "effects"
+# Moderate sizes (the hidden-effect tests use these): each effect's parameters at size 1.
+MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
+            "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
+            "none": {}}
+BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
+COLUMNS = ("effect", "size", "seed", "nuisance", "flagged", "first", "kept", "named", "cover90", "any_kept",
+           "rmse_before", "rmse_after", "seconds")
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One database and its check (everything a worker needs; picklable)."""
+
+    effect: str
+    size: float
+    seed: int
+    user: str  # the user effect file among the candidates
+    n_tests: int = 40
+    level: str = "full"
+    nuisance: str = "model"
+    chains: int = 4
+    warmup: int = 500
+    draws: int = 750
+
+
+def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
+    """The jobs of a sweep in table order: effect, then size, then seed."""
+    from .errors import RecordError
+
+    user = str(user or EXAMPLES / "gyro_bias.py")
+    for name in effects:
+        if name not in MODERATE:
+            raise RecordError(f"--effects: unknown effect {name!r}; expected some of {', '.join(MODERATE)}")
+    return [Job(name, float(size), seed, user, **options)
+            for name in effects for size in sizes for seed in range(first_seed, first_seed + seeds)]
+
+
+def sweep_task(job):
+    """Generate the job's database, check it, score the check against the truth (a row dict)."""
+    from . import check as C
+    from . import effects as E
+    from . import synthetic
+    from .batch import _TASK_LOCK, _task_setup
+
+    _task_setup()
+    with _TASK_LOCK:
+        t0 = time.perf_counter()
+        candidates = E.load_effects(list(BUILT_IN) + [job.user])
+        by = {c.name: c for c in candidates}
+        truth_params = {k: v * job.size for k, v in MODERATE[job.effect].items()}
+        hidden = ((by[job.effect],), (truth_params,)) if job.effect != "none" and job.size else ((), ())
+        records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
+                                            seed=100 + job.seed, nuisance=job.nuisance)
+        settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
+                              warmup=job.warmup, draws=job.draws)
+        rep = C.run_check(records, candidates, settings)
+        step = rep["steps"][0]
+        kept = bool(step["accepted"] and step["effect"] == job.effect)
+        cover = kept and all(lo <= truth_params[k.split(".")[1]] <= hi
+                             for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
+        return {"effect": job.effect, "size": job.size, "seed": job.seed, "nuisance": job.nuisance,
+                "flagged": bool(rep["base"]["fails"]), "first": step["ranking"][0]["effect"] == job.effect,
+                "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
+                "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
+                "rmse_after": float(step["rmse_after"]), "seconds": time.perf_counter() - t0}
+
+
+def run_sweep(job_list, ex, *, on_result=None):
+    """Rows of :func:`sweep_task`, in job order, on executor ``ex`` (:func:`bayes_sideswipe.batch.executor`)."""
+    return ex.map(sweep_task, job_list, on_result=on_result)
+
+
+def rows_csv(rows, *, timings=False):
+    """The rows as CSV text (``seconds`` only with ``timings``: without, the same seeds give the same bytes)."""
+    columns = [c for c in COLUMNS if timings or c != "seconds"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def summary_table(rows):
+    """Per (effect, size): the share flagged, first, kept, named; coverage among kept; mean RMSEs (text)."""
+    import numpy as np
+
+    lines = [f"{'effect':<16}{'size':>6}{'n':>4}{'flagged':>9}{'first':>7}{'kept':>6}{'named':>7}{'cover90':>9}"
+             f"{'any kept':>9}{'RMSE before->after':>22}{'s/run':>7}"]
+    for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
+        sel = [r for r in rows if (r["effect"], r["size"]) == key]
+        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[4:]}
+        cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
+        lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
+                     f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
+                     f"{a['rmse_before'].mean():>13.2f} -> {a['rmse_after'].mean():.2f}{a['seconds'].mean():>7.1f}")
+    return "\n".join(lines)
+
+
+def add_cli_arguments(p):
+    """``sweep``: the hidden-effect sweep (serial, or on dask with ``--workers``/``--scheduler``)."""
+    from .batch import add_executor_arguments
+    from .synthetic import NUISANCES
+
+    p.add_argument("--effects", default="tire_impulse,contact_moment,marker_offset,gyro_bias",
+                   help=f"hidden effects, comma-separated (of {', '.join(MODERATE)}; 'none' = control)")
+    p.add_argument("--sizes", default="0.25,0.5,1.0", help="multiples of the moderate size (default 0.25,0.5,1.0)")
+    p.add_argument("--seeds", type=int, default=5, help="databases per (effect, size) (default 5)")
+    p.add_argument("--first-seed", type=int, default=0, help="database seeds are 100 + first-seed ... (split runs)")
+    p.add_argument("--nuisance", default="model", choices=NUISANCES,
+                   help="off: the out-of-model robustness suite (issue 11): nuisance unlike the fitting model's")
+    p.add_argument("--user", default=None, help="the user effect file among the candidates "
+                                                "(default examples/effects/gyro_bias.py)")
+    p.add_argument("--n-tests", type=int, default=40, help="tests per database (default 40)")
+    p.add_argument("--level", default="full", help="instrumentation level of the synthetic tests (default full)")
+    for name, default in (("chains", 4), ("warmup", 500), ("draws", 750)):
+        p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
+    p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
+    add_executor_arguments(p)  # one database per task
+    p.set_defaults(func=run_cli)
+
+
+def run_cli(args):
+    import sys
+
+    from ._io import write_text_atomic
+    from .batch import executor
+
+    job_list = jobs(args.effects.split(","), [float(s) for s in args.sizes.split(",")], args.seeds,
+                    first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, level=args.level,
+                    nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws)
+    t0 = time.perf_counter()
+    done = []
+
+    def on_result(i, row):
+        done.append(row)
+        print(f"[{len(done)}/{len(job_list)}] {row['effect']} size {row['size']:g} seed {row['seed']}: "
+              f"flagged {row['flagged']}, first {row['first']}, kept {row['kept']}, named {row['named']} "
+              f"({row['seconds']:.0f} s)", file=sys.stderr, flush=True)
+
+    with executor(args.workers, args.scheduler) as ex:
+        rows = run_sweep(job_list, ex, on_result=on_result)
+        print(summary_table(rows))
+        print(f"{len(rows)} databases in {time.perf_counter() - t0:.0f} s ({ex.description})")
+    if args.out:
+        write_text_atomic(args.out, rows_csv(rows, timings=True))
+        print(f"wrote {args.out}")
+    return 0
