@@ -572,3 +572,40 @@ def test_bad_effects_name_the_key(tmp_path, effects, where, expected):
 def test_effects_need_schema_1_1(tmp_path):
     message = problems_of(tmp_path, _with_effects(GOOD, version="1.0"))
     assert "schema_version" in message and "new in schema 1.1" in message
+
+
+# --------------------------------------------------------------------------
+# body-style defaults of the radius of gyration (issue 10, item 2)
+
+
+def test_body_style_gives_a_default_radius_of_gyration_with_its_uncertainty(tmp_path):
+    from bayes_sideswipe.case import body_styles
+
+    style = body_styles()["styles"]["pickup"]
+    text = edit('schema_version: "1.0"', 'schema_version: "1.2"')
+    case = load_case(write(tmp_path, edit('radius_of_gyration: "1.65 m"', "body_style: pickup", text)))
+    truck = case.vehicles[0]
+    assert truck.inertia == pytest.approx(style["radius_of_gyration_m"] ** 2 * 2400)
+    assert dict(truck.uncertainty)["radius_of_gyration"] == style["sd_m"]  # sampled, not exact
+    assert "body_style pickup" in truck.inertia_source and "2 Appendix 2 barrier tests" in truck.inertia_source
+    given = edit("    speed: {unknown: true}", '    speed: {unknown: true}\n    uncertainty: {radius_of_gyration: "0.2 m"}',
+                 edit('radius_of_gyration: "1.65 m"', "body_style: pickup", text))
+    assert dict(load_case(write(tmp_path, given)).vehicles[0].uncertainty)["radius_of_gyration"] == pytest.approx(0.2)
+    message = problems_of(tmp_path, edit('radius_of_gyration: "1.65 m"', "body_style: hatchback", text))
+    assert "vehicles[0].body_style" in message and "sedan" in message
+    message = problems_of(tmp_path, edit('radius_of_gyration: "1.65 m"', 'radius_of_gyration: "1.65 m"\n    '
+                                                                          "body_style: sedan", text))
+    assert "the yaw inertia is given 2 ways (radius_of_gyration, body_style)" in message
+
+
+def test_shipped_body_style_table_is_regenerated_from_appendix_2():
+    """data/radius-of-gyration-by-body-style.yaml is exactly what the Appendix 2 radii give (never edited)."""
+    from bayes_sideswipe.paper import body_style_text, radius_of_gyration_by_body_style
+
+    shipped = resources.files("bayes_sideswipe").joinpath("data", "radius-of-gyration-by-body-style.yaml")
+    assert shipped.read_text(encoding="utf-8") == body_style_text()
+    doc = radius_of_gyration_by_body_style()
+    sedan = doc["styles"]["sedan"]
+    assert sedan["n"] >= 30 and 1.3 < sedan["radius_of_gyration_m"] < 1.5 and 0.03 < sedan["sd_m"] < 0.12
+    enum = schema()["$defs"]["vehicle"]["properties"]["body_style"]["enum"]
+    assert sorted(enum) == sorted(doc["styles"])

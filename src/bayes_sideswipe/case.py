@@ -780,9 +780,10 @@ class _Checker:
 
     def _inertia_keys(self, vehicle, where):
         """Exactly one way of giving the yaw inertia."""
-        given = [k for k in ("yaw_inertia", "radius_of_gyration") if k in vehicle]
+        given = [k for k in ("yaw_inertia", "radius_of_gyration", "body_style") if k in vehicle]
         curb = [k for k in ("curb_mass", "curb_yaw_inertia") if k in vehicle]
-        expected = "exactly one of yaw_inertia, radius_of_gyration, or curb_mass with curb_yaw_inertia"
+        expected = ("exactly one of yaw_inertia, radius_of_gyration, curb_mass with curb_yaw_inertia, or body_style "
+                    "(a default radius of gyration with its uncertainty)")
         if len(curb) == 1:
             other = ({"curb_mass", "curb_yaw_inertia"} - set(curb)).pop()
             self.add("schema", f"{where}.{curb[0]}", f"{curb[0]} is given without {other}",
@@ -872,7 +873,7 @@ class _Checker:
             return None
         where = f"vehicles[{i}]"
         mass = self.positive(self.quantity(raw, "mass", "mass", f"{where}.mass"), f"{where}.mass", "mass")
-        inertia, inertia_source = self._inertia(raw, where, mass)
+        inertia, inertia_source, k_sd = self._inertia(raw, where, mass)
         heading = self.quantity(raw, "heading", "angle", f"{where}.heading")
         centre = raw.get("impact_centre")
         d = self.positive(self.quantity(centre, "d", "length", f"{where}.impact_centre.d"),
@@ -894,6 +895,8 @@ class _Checker:
         travel = self.quantity(raw, "travel_angle", "angle", f"{where}.travel_angle", default=0.0)
         speed = self._speed(raw.get("speed"), f"{where}.speed")
         uncertainty = self._uncertainty(raw.get("uncertainty"), f"{where}.uncertainty")
+        if k_sd and "radius_of_gyration" not in (raw.get("uncertainty") or {}):
+            uncertainty += (("radius_of_gyration", k_sd),)  # a body-style default is uncertain unless told
         post_impact = self._post_impact(raw.get("post_impact"), f"{where}.post_impact")
         values = (mass, inertia, heading, d, phi, speed, travel)
         if any(v is None for v in values) or not isinstance(raw.get("name"), str) or post_impact is False:
@@ -1004,25 +1007,38 @@ class _Checker:
         return tuple(out)
 
     def _inertia(self, raw, where, mass):
+        """``(inertia, how it was obtained, sd of k or 0)``; ``(None, "", 0)`` if unreadable (reported)."""
         def get(key, kind):
             return self.positive(self.quantity(raw, key, kind, f"{where}.{key}"), f"{where}.{key}", kind)
 
         if "yaw_inertia" in raw:
             value = get("yaw_inertia", "inertia")
-            return value, f"yaw_inertia {raw['yaw_inertia']} (given)"
+            return value, f"yaw_inertia {raw['yaw_inertia']} (given)", 0.0
         if "radius_of_gyration" in raw:
             k = get("radius_of_gyration", "length")
             if k is None or mass is None:
-                return None, ""
-            return k * k * mass, f"radius_of_gyration {raw['radius_of_gyration']}: inertia = k^2 * mass"
+                return None, "", 0.0
+            return k * k * mass, f"radius_of_gyration {raw['radius_of_gyration']}: inertia = k^2 * mass", 0.0
         if "curb_mass" in raw and "curb_yaw_inertia" in raw:
             m_curb, i_curb = get("curb_mass", "mass"), get("curb_yaw_inertia", "inertia")
             if None in (m_curb, i_curb, mass):
-                return None, ""
+                return None, "", 0.0
             return (i_curb / m_curb * mass,
                     f"curb_yaw_inertia {raw['curb_yaw_inertia']} at curb_mass {raw['curb_mass']}, "
-                    "scaled to the mass: inertia = I_curb / m_curb * mass (Eq. 2)")
-        return None, ""  # reported by the schema stage
+                    "scaled to the mass: inertia = I_curb / m_curb * mass (Eq. 2)", 0.0)
+        if "body_style" in raw:
+            styles = body_styles()["styles"]
+            style = raw["body_style"]
+            if style not in styles:
+                self.add("meaning", f"{where}.body_style", f"got {style!r}", f"one of {', '.join(styles)}")
+                return None, "", 0.0
+            if mass is None:
+                return None, "", 0.0
+            k, sd, n = (styles[style][key] for key in ("radius_of_gyration_m", "sd_m", "n"))
+            return (k * k * mass, f"body_style {style}: radius of gyration {k:.3f} +- {sd:.3f} m, the default for "
+                    f"this style ({n} Appendix 2 barrier test{'s' if n != 1 else ''}; "
+                    "data/radius-of-gyration-by-body-style.yaml); inertia = k^2 * mass", sd)
+        return None, "", 0.0  # reported by the schema stage
 
     def _speed(self, raw, where):
         if not isinstance(raw, dict):
@@ -1327,6 +1343,17 @@ def _positions(data):
 
     walk(data, [])
     return out
+
+
+@lru_cache(maxsize=1)
+def body_styles():
+    """The shipped default radii of gyration by body style (:func:`bayes_sideswipe.paper.body_style_text`)."""
+    from importlib import resources
+
+    import yaml
+
+    return yaml.safe_load(resources.files("bayes_sideswipe").joinpath(
+        "data", "radius-of-gyration-by-body-style.yaml").read_text(encoding="utf-8"))
 
 
 def _list(value):

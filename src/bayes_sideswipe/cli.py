@@ -34,6 +34,13 @@ def _reproduce(args):
 def _appendix2(args):
     from .paper import appendix2_radii_of_gyration
 
+    if args.write_body_styles:
+        from ._io import write_text_atomic
+        from .paper import body_style_text
+
+        write_text_atomic(args.write_body_styles, body_style_text())
+        print(f"wrote {args.write_body_styles}")
+        return 0
     print("Appendix 2 Part 1: radius of gyration k in [1.1, 1.7] m that reproduces each test's Omega")
     print(f"  {'test':<9}{'group':<15}{'k [m]':>8}{'dV model':>10}{'dV paper':>10}{'error':>8}")
     for r in appendix2_radii_of_gyration():
@@ -367,6 +374,9 @@ def build_parser():
     add_sbc_arguments(sub.add_parser(
         "sbc", help="simulation-based calibration of a case: coverage and rank uniformity (serial or dask)"))
     p = sub.add_parser("appendix2", help="radius of gyration reproducing each Appendix 2 barrier test")
+    p.add_argument("--write-body-styles", metavar="FILE",
+                   help="write the per-body-style default radii of gyration (the shipped "
+                        "data/radius-of-gyration-by-body-style.yaml) instead of the table")
     p.set_defaults(func=_appendix2)
     return parser
 
