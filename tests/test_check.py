@@ -135,6 +135,25 @@ def test_same_seed_same_numbers(candidates):
     assert a.elpd == b.elpd
 
 
+def test_learned_populations_move_toward_the_database():
+    """population="learned" (issue 11): on an off-model database (sideswipe mu/mu0 uniform on [0.6, 0.97], not the
+    prior's Beta), the learned sideswipe mean moves from the prior's toward the database's; "fixed" keeps the prior."""
+    records, truth = synthetic.generate(40, seed=SEED, nuisance="off")
+    settings = C.Settings(chains=1, warmup=150, draws=150, population="learned")
+    data, _ = C.prepare(records, settings)
+    f = C.fit(data, (), settings)
+    assert {"pop_logit_mean", "pop_log_conc", "mu_ns_log_b"} <= set(f.samples)
+    _, mu_ab, b = C.population_ab(f.samples, data)
+    prior = data["pop_ab"][2, 0] / data["pop_ab"][2].sum()
+    learned = mu_ab[0, 0] / mu_ab[0].sum()
+    tests = truth["tests"]
+    true_mean = tests[tests.group == "sideswipe"].mu_frac.mean()
+    print("sideswipe mu/mu0 mean: prior", prior, "learned", learned, "database", true_mean, "ns b", b[0])
+    assert abs(learned - true_mean) < 0.5 * abs(prior - true_mean)
+    fixed = C.population_ab({}, data)
+    np.testing.assert_array_equal(fixed[1], data["mu_ab"])
+
+
 def test_check_command_end_to_end(tmp_path, capsys):
     from bayes_sideswipe.cli import main
 

@@ -41,6 +41,7 @@ FLAG_P = 0.01  # a (test, channel) is flagged when its two-sided LOO-PIT p-value
 FAIL_P = 0.001  # the model fails when the flagged count is this improbable under the nominal rate
 PHI_MEASURED_PRIOR_SD = math.radians(10.0)  # prior sd of phi around a measured value (the measurement decides)
 K_PRIOR = (1.45, 0.12, 1.0, 1.9)  # radius of gyration (m) when a record has no inertia
+POPULATION_SD = 1.0  # sd of the hyperpriors about the group priors (logit mean, log concentration, log b)
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,10 @@ class Settings:
     priors_version: int = 1
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
+    population: str = "fixed"  # per-test e, mu/mu0 priors: "fixed" (the group priors) or "learned" (see model)
+
+
+POPULATIONS = ("fixed", "learned")
 
 
 # --------------------------------------------------------------------------
@@ -82,8 +87,11 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         # Beta(1, b)); 6 of the paper's 16 sit at 97.4-99.3 %, and forcing mu = mu0 made check name
         # spurious effects on data whose non-sideswipe tests were not exactly at 1 (issue 11). Each
         # test keeps both sites (the unused one a pseudo-prior), so every test has the same sites.
+        # The group priors centre the populations the check learns from the tests (see :func:`model`).
         "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
         "ns_b": np.full(len(gidx), mu_ns_b_from_mean(table["mu_frac"][1][0] / table["mu_frac"][1].sum())),
+        # Where the populations are learned (Settings.population), the group priors centre them.
+        "pop_ab": np.stack([table["e"][0], table["e"][1], table["mu_frac"][0]]),  # e SS, e NS, mu SS
         "sideswipe": gidx == 0,
         "phi_nom": arrays["phi"], "phi_sd": phi_sd,
         # A measured d (sigma_d given) is latent around its measurement; otherwise the record's d is used.
@@ -120,8 +128,13 @@ def mu_used(samples, data):
     return np.where(data["sideswipe"][None], samples["mu_frac"], ns)
 
 
-def model(data, effects=()):
-    """numpyro model: per-test e, mu/mu0, phi, k; shared effect parameters; masked Normal channels."""
+def model(data, effects=(), population="fixed"):
+    """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal channels.
+
+    ``population="fixed"``: each test's e and mu/mu0 have its group's prior
+    (Beta; non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``). ``"learned"``:
+    from group populations learned from the tests (:func:`_learned_population`).
+    """
     import jax.numpy as jnp
     import numpyro
     import numpyro.distributions as dist
@@ -129,19 +142,74 @@ def model(data, effects=()):
     flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
     n = data["obs"].shape[0]
     loc, sd, lo, hi = K_PRIOR
+    learned = population == "learned"
     with numpyro.plate("tests", n):
-        e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
-        mu = numpyro.sample("mu_frac", dist.Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
-        u = numpyro.sample("mu_ns_u", dist.Beta(1.0, data["ns_b"]))
-        mu = jnp.where(data["sideswipe"], mu, 1.0 - (1.0 - MU_NS_LOW) * u)
+        if learned:  # densities: the population factor below
+            e, mu, u = (numpyro.sample(site, dist.Uniform(0.0, 1.0)) for site in ("e", "mu_frac", "mu_ns_u"))
+        else:
+            e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
+            mu = numpyro.sample("mu_frac", dist.Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
+            u = numpyro.sample("mu_ns_u", dist.Beta(1.0, data["ns_b"]))
         z = numpyro.sample("phi_z", dist.Normal(0.0, 1.0))
         k = numpyro.sample("k", dist.TruncatedNormal(loc, sd, low=lo, high=hi))
         zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
+    if learned:
+        numpyro.factor("population", _learned_population(data, e, mu, u))
+    mu = jnp.where(data["sideswipe"], mu, 1.0 - (1.0 - MU_NS_LOW) * u)
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
     pred = predictions(data["phys"], e, mu, phi, k, d, effects, _unpack(effects, flat))
     ll = data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"])
     numpyro.factor("loglik", jnp.sum(ll))
+
+
+def _learned_population(data, e, mu, u):
+    """log density of the tests' e, mu/mu0 under group populations learned from them (issue 11).
+
+    Per group a Beta *mean* of e (its concentration kept at the group
+    prior's: learning it too coupled the tests at e near 0 to it and took
+    2.5x the leapfrog steps), a Beta mean and concentration of the sideswipe
+    mu/mu0, and ``b`` of the non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``;
+    centred on the group priors, sd :data:`POPULATION_SD` on the logit mean,
+    log concentration and log b. Why: the fixed group priors biased a shared
+    effect's size on databases whose e and mu/mu0 were spread unlike them (a
+    contact moment's lam 0.081 [0.074, 0.089] for a truth of 0.1, one
+    off-model database; learned: 0.100 [0.088, 0.117]; docs/criticism.md).
+    Each test keeps all three sites; the one its group does not use is
+    Uniform(0, 1) with no factor.
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpyro
+    import numpyro.distributions as dist
+
+    ab0 = data["pop_ab"]
+    logit_m = numpyro.sample("pop_logit_mean", dist.Normal(jnp.log(ab0[:, 0] / ab0[:, 1]), POPULATION_SD).to_event(1))
+    log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(ab0[2].sum()), POPULATION_SD))
+    log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
+    m = jax.nn.sigmoid(logit_m)
+    c = jnp.stack([ab0[0].sum(), ab0[1].sum(), jnp.exp(log_c)])
+    ss = data["sideswipe"]
+    g = jnp.where(ss, 0, 1)
+    lp_e = dist.Beta(m[g] * c[g], (1.0 - m[g]) * c[g]).log_prob(e)
+    lp_mu = jnp.where(ss, dist.Beta(m[2] * c[2], (1.0 - m[2]) * c[2]).log_prob(mu),
+                      dist.Beta(1.0, jnp.exp(log_b)).log_prob(u))
+    return jnp.sum(lp_e + lp_mu)
+
+
+def population_ab(samples, data):
+    """Per-test Beta (a, b) of e and mu/mu0 and the non-sideswipe b: the group priors, or, where the
+    populations were learned, their posterior medians."""
+    if "pop_logit_mean" not in samples:
+        return data["e_ab"], data["mu_ab"], data["ns_b"]
+    s = {k: np.asarray(v).reshape((-1,) + np.shape(v)[2:]) for k, v in samples.items()}
+    m = 1.0 / (1.0 + np.exp(-np.median(s["pop_logit_mean"], 0)))
+    ab0 = np.asarray(data["pop_ab"])
+    c = np.array([ab0[0].sum(), ab0[1].sum(), np.exp(np.median(s["pop_log_conc"]))])
+    ab = np.stack([m * c, (1.0 - m) * c], -1)  # rows: e SS, e NS, mu SS
+    g = np.where(data["sideswipe"], 0, 1)
+    b = np.full(len(g), float(np.exp(np.median(s["mu_ns_log_b"]))))
+    return ab[g], np.broadcast_to(ab[2], ab[g].shape), b
 
 
 _SAMPLERS = {}
@@ -151,13 +219,17 @@ def _sampler(effects, settings, n):
     """One compiled NUTS per (effect set, settings, size): databases of the same size reuse it."""
     from numpyro.infer import MCMC, NUTS
 
-    key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n)
+    key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
+           settings.population)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre) and a non-sideswipe test's mu/mu0 (a moment vs less tangential impulse): one dense
         # mass-matrix block for them mixes where a diagonal one gave R-hat 1.02.
         sites = tuple(f"{x.name}.{p.name}" for x in effects for p in x.params)
-        kernel = NUTS(functools.partial(model, effects=effects), target_accept_prob=settings.target_accept,
+        if settings.population not in POPULATIONS:
+            raise InputError(f"population: expected one of {POPULATIONS}, got {settings.population!r}")
+        kernel = NUTS(functools.partial(model, effects=effects, population=settings.population),
+                      target_accept_prob=settings.target_accept,
                       dense_mass=[sites + ("phi_z", "mu_ns_u")] if sites else False)
         _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws,
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
@@ -355,8 +427,9 @@ def _point(fit_, data):
     return theta, current
 
 
-def _prior_precision(data):
-    """Diagonal prior precision of (e, mu/mu0, phi, k, d) per test (the priors' curvature, linearised)."""
+def _prior_precision(data, samples):
+    """Diagonal prior precision of (e, mu/mu0, phi, k, d) per test (the group priors' curvature, or the
+    learned populations' at their posterior medians; linearised)."""
     def beta_var(ab):
         a, b = ab[:, 0], ab[:, 1]
         return a * b / ((a + b) ** 2 * (a + b + 1))
@@ -364,10 +437,10 @@ def _prior_precision(data):
     phi_sd = np.maximum(data["phi_sd"], 1e-4)  # a fixed phi: stiff, not singular
     k_sd = np.where(np.asarray(data["phys"]["has_inertia"]), 1e-4, K_PRIOR[1])
     d_sd = np.maximum(data["d_sd"], 1e-4)
-    b = data["ns_b"]
+    e_ab, mu_ab, b = population_ab(samples, data)
     ns_var = (1.0 - MU_NS_LOW) ** 2 * b / ((1 + b) ** 2 * (2 + b))  # of 1 - 0.03 u, u ~ Beta(1, b)
-    mu_prec = np.where(data["sideswipe"], 1 / beta_var(data["mu_ab"]), 1 / ns_var)
-    return np.stack([1 / beta_var(data["e_ab"]), mu_prec, 1 / phi_sd**2, 1 / k_sd**2,
+    mu_prec = np.where(data["sideswipe"], 1 / beta_var(mu_ab), 1 / ns_var)
+    return np.stack([1 / beta_var(e_ab), mu_prec, 1 / phi_sd**2, 1 / k_sd**2,
                      1 / d_sd**2], -1)
 
 
@@ -415,7 +488,7 @@ def score_tests(fit_, data, candidates):
     from scipy.stats import chi2
 
     theta, current = _point(fit_, data)
-    prec = _prior_precision(data)
+    prec = _prior_precision(data, fit_.samples)
     rows = []
     for cand in candidates:
         r, Jt, Jb = _jacobians(data, fit_.effects, current, cand, theta)

@@ -288,6 +288,9 @@ def add_cli_arguments(p):
     p.add_argument("--phi-prior-sd", type=float, default=0.0,
                    help="deg; sd of phi around a record's non-measured phi (0: fixed, as the paper's fitted values)")
     p.add_argument("--max-effects", type=int, help="forward-selection steps (default 2)")
+    p.add_argument("--population", choices=("fixed", "learned"), default="fixed",
+                   help="per-test e, mu/mu0: the group priors (fixed, default) or group populations learned from "
+                        "the tests, centred on them (learned; docs/criticism.md, issue 11)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)
@@ -309,7 +312,8 @@ def run_cli(args):
 
         records, source = load_barrier_tests(), "shipped IIHS barrier tests (Appendix 2, Part 1)"
     given = {k: getattr(args, k) for k in ("chains", "warmup", "draws", "max_effects") if getattr(args, k) is not None}
-    settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), **given)
+    settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), population=args.population,
+                        **given)
     report = run_check(records, candidates, settings, source=source, progress=not args.no_progress,
                        log=lambda m: print(m, file=sys.stderr))
     print(format_check(report))

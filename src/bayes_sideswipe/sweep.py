@@ -27,7 +27,7 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "nuisance", "flagged", "first", "kept", "named", "cover90", "any_kept",
+COLUMNS = ("effect", "size", "seed", "nuisance", "population", "flagged", "first", "kept", "named", "cover90", "any_kept",
            "rmse_before", "rmse_after", "seconds")
 
 
@@ -45,6 +45,7 @@ class Job:
     chains: int = 4
     warmup: int = 500
     draws: int = 750
+    population: str = "fixed"  # check.Settings.population
 
 
 def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
@@ -76,13 +77,14 @@ def sweep_task(job):
         records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
                                             seed=100 + job.seed, nuisance=job.nuisance)
         settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
-                              warmup=job.warmup, draws=job.draws)
+                              warmup=job.warmup, draws=job.draws, population=job.population)
         rep = C.run_check(records, candidates, settings)
         step = rep["steps"][0]
         kept = bool(step["accepted"] and step["effect"] == job.effect)
         cover = kept and all(lo <= truth_params[k.split(".")[1]] <= hi
                              for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
         return {"effect": job.effect, "size": job.size, "seed": job.seed, "nuisance": job.nuisance,
+                "population": job.population,
                 "flagged": bool(rep["base"]["fails"]), "first": step["ranking"][0]["effect"] == job.effect,
                 "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
@@ -113,7 +115,7 @@ def summary_table(rows):
              f"{'any kept':>9}{'RMSE before->after':>22}{'s/run':>7}"]
     for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
         sel = [r for r in rows if (r["effect"], r["size"]) == key]
-        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[4:]}
+        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[5:]}
         cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
         lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
                      f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
@@ -139,6 +141,8 @@ def add_cli_arguments(p):
     p.add_argument("--level", default="full", help="instrumentation level of the synthetic tests (default full)")
     for name, default in (("chains", 4), ("warmup", 500), ("draws", 750)):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
+    p.add_argument("--population", choices=("fixed", "learned"), default="fixed",
+                   help="check's per-test e, mu/mu0: group priors (fixed) or populations learned from the tests")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
@@ -152,7 +156,8 @@ def run_cli(args):
 
     job_list = jobs(args.effects.split(","), [float(s) for s in args.sizes.split(",")], args.seeds,
                     first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, level=args.level,
-                    nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws)
+                    nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws,
+                    population=args.population)
     t0 = time.perf_counter()
     done = []
 
