@@ -5,8 +5,9 @@ its truth (:func:`bayes_sideswipe.synthetic.generate`, ``nuisance`` "model" or
 "off"), then :func:`bayes_sideswipe.check.run_check` with every candidate
 (the built-in three and a user effect file). A row says whether the base
 model was flagged, the hidden effect ranked first, its confirming fit was
-kept (ELPD-LOO > 2 SE), the conclusion named it, the 90 % interval of its
-fitted size covered the truth, and the RMSE before and after. Size 0 (effect
+kept (ELPD-LOO > 2 SE), the conclusion named it (and its reason), the 90 %
+interval of its fitted size covered the truth, the RMSE before and after, and
+whether the base and confirming fits passed their sampler diagnostics. Size 0 (effect
 ``none``) is the control: only "flagged" and "any kept" mean anything there.
 
 Tasks run on :mod:`bayes_sideswipe.batch`'s executors (serial, or dask with
@@ -28,7 +29,7 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
 COLUMNS = ("effect", "size", "seed", "nuisance", "population", "flagged", "first", "kept", "named", "cover90", "any_kept",
-           "rmse_before", "rmse_after", "seconds")
+           "rmse_before", "rmse_after", "diagnostics_ok", "reason", "seconds")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,7 +89,10 @@ def sweep_task(job):
                 "flagged": bool(rep["base"]["fails"]), "first": step["ranking"][0]["effect"] == job.effect,
                 "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
-                "rmse_after": float(step["rmse_after"]), "seconds": time.perf_counter() - t0}
+                "rmse_after": float(step["rmse_after"]),
+                "diagnostics_ok": not rep["base_diagnostics"] and not step["diagnostics"],
+                "reason": str(rep["conclusion"].get("reason", "")),
+                "seconds": time.perf_counter() - t0}
 
 
 def run_sweep(job_list, ex, *, on_result=None):
@@ -112,14 +116,15 @@ def summary_table(rows):
     import numpy as np
 
     lines = [f"{'effect':<16}{'size':>6}{'n':>4}{'flagged':>9}{'first':>7}{'kept':>6}{'named':>7}{'cover90':>9}"
-             f"{'any kept':>9}{'RMSE before->after':>22}{'s/run':>7}"]
+             f"{'any kept':>9}{'RMSE before->after':>22}{'diag ok':>8}{'s/run':>7}"]
     for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
         sel = [r for r in rows if (r["effect"], r["size"]) == key]
-        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[5:]}
+        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[5:] if c != "reason"}
         cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
         lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
                      f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
-                     f"{a['rmse_before'].mean():>13.2f} -> {a['rmse_after'].mean():.2f}{a['seconds'].mean():>7.1f}")
+                     f"{a['rmse_before'].mean():>13.2f} -> {a['rmse_after'].mean():.2f}{a['diagnostics_ok'].mean():>8.2f}"
+                     f"{a['seconds'].mean():>7.1f}")
     return "\n".join(lines)
 
 
