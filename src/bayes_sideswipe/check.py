@@ -87,7 +87,6 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         # Beta(1, b)); 6 of the paper's 16 sit at 97.4-99.3 %, and forcing mu = mu0 made check name
         # spurious effects on data whose non-sideswipe tests were not exactly at 1 (issue 11). Each
         # test keeps both sites (the unused one a pseudo-prior), so every test has the same sites.
-        # The group priors centre the populations the check learns from the tests (see :func:`model`).
         "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
         "ns_b": np.full(len(gidx), mu_ns_b_from_mean(table["mu_frac"][1][0] / table["mu_frac"][1].sum())),
         # Where the populations are learned (Settings.population), the group priors centre them.

@@ -97,7 +97,8 @@ def radius_of_gyration_by_body_style():
     ks = {}
     for r in appendix2_radii_of_gyration():
         if r["roots"]:
-            ks.setdefault(BODY_STYLES[types[r["test_id"]]], []).append((r["test_id"], float(np.mean([k for k, _ in r["roots"]]))))
+            k = float(np.mean([k for k, _ in r["roots"]]))
+            ks.setdefault(BODY_STYLES[types[r["test_id"]]], []).append((r["test_id"], k))
     ss = sum(float(np.sum((np.array([k for _, k in v]) - np.mean([k for _, k in v])) ** 2)) for v in ks.values())
     dof = sum(len(v) - 1 for v in ks.values())
     pooled = float(np.sqrt(ss / dof))
