@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import instruments as I
-from .inference import MU_NS_LOW, mu_ns_b_from_mean
+from .priors import MU_NS_LOW, mu_ns_b_from_mean, near_one_moments
 from .errors import InputError
 
 SIMILAR = 0.8  # canonical correlation above which two signatures cannot be told apart
@@ -437,7 +437,7 @@ def _prior_precision(data, samples):
     k_sd = np.where(np.asarray(data["phys"]["has_inertia"]), 1e-4, K_PRIOR[1])
     d_sd = np.maximum(data["d_sd"], 1e-4)
     e_ab, mu_ab, b = population_ab(samples, data)
-    ns_var = (1.0 - MU_NS_LOW) ** 2 * b / ((1 + b) ** 2 * (2 + b))  # of 1 - 0.03 u, u ~ Beta(1, b)
+    ns_var = near_one_moments(b)[1]
     mu_prec = np.where(data["sideswipe"], 1 / beta_var(mu_ab), 1 / ns_var)
     return np.stack([1 / beta_var(e_ab), mu_prec, 1 / phi_sd**2, 1 / k_sd**2,
                      1 / d_sd**2], -1)

@@ -23,6 +23,7 @@ list ``EFFECTS``) and select it by path: ``--effects my_effect.py`` (see the
 README, "Writing an effect").
 """
 
+import functools
 import importlib.util
 import math
 from dataclasses import dataclass
@@ -213,6 +214,13 @@ def load_effects(specs):
     if dup:
         raise InputError(f"effects selected twice: {dup}")
     return tuple(out)
+
+
+@functools.lru_cache(maxsize=32)
+def load_effects_once(specs):
+    """:func:`load_effects` of a tuple of specs, cached for the process: the same objects every call, so
+    samplers compiled for them (``inference``, ``check``, keyed by the effect objects) are reused."""
+    return load_effects(list(specs))
 
 
 def null_params(effects):

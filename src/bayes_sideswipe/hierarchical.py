@@ -97,7 +97,7 @@ from pathlib import Path
 
 from ._io import write_text_atomic
 from .errors import RecordError
-from .priors import MU_NS_LOW
+from .priors import MU_NS_LOW, near_one_moments
 
 GROUP_NAMES = ("sideswipe", "non_sideswipe")
 VEHICLE_GROUP_NAMES = ("vehicle_sideswipe", "vehicle_non_sideswipe")
@@ -436,9 +436,7 @@ def _near_one(v, b):
 
 def _near_one_moments(b):
     """Mean and Beta concentration ``m (1 - m) / var - 1`` of ``1 - (1 - MU_NS_LOW) u``, u ~ Beta(1, b)."""
-    width = 1.0 - MU_NS_LOW
-    mean = 1.0 - width / (1.0 + b)
-    var = width**2 * b / ((1.0 + b) ** 2 * (2.0 + b))
+    mean, var = near_one_moments(b)
     return mean, mean * (1.0 - mean) / var - 1.0
 
 

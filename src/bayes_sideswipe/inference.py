@@ -28,7 +28,7 @@ from jax.scipy.stats import norm as jnorm
 from scipy import stats
 
 from . import pim, trajectory
-from .priors import MU_NS_LOW
+from .priors import MU_NS_LOW, mu_ns_b_from_mean  # noqa: F401  (mu_ns_b_from_mean re-exported)
 
 SIDESWIPE_GROUPS = ("barrier_sideswipe", "vehicle_sideswipe")
 PRIOR_SIDESWIPE_WEIGHT = 0.5
@@ -59,17 +59,6 @@ class Component:
     @property
     def sideswipe(self):
         return self.name in SIDESWIPE_GROUPS
-
-
-def mu_ns_b_from_mean(mean):
-    """``b`` of Beta(1, b) for ``u = (1 - mu/mu0) / (1 - MU_NS_LOW)`` with the group's mean ``mu/mu0``.
-
-    One parameter by the method of moments (``E u = 1 / (1 + b)``); ``a = 1``
-    keeps the density finite at ``mu = mu0``, so the sampler sees no
-    singularity there (a Beta with ``b < 1`` in ``mu/mu0`` itself has one).
-    """
-    u = float(np.clip((1.0 - mean) / (1.0 - MU_NS_LOW), 0.05, 0.9))
-    return 1.0 / u - 1.0
 
 
 def prior_components(priors, collision):
@@ -158,11 +147,10 @@ def effect_site(effect, param):
     return re.sub(r"\W+", "_", f"effect_{effect.name}_{param.name}")
 
 
-@functools.lru_cache(maxsize=32)
 def _load_effects(names):
-    from .effects import load_effects
+    from .effects import load_effects_once
 
-    return load_effects(list(names))
+    return load_effects_once(tuple(names))
 
 
 def case_effects(case):

@@ -418,15 +418,13 @@ def update(tests_csv, *, priors_dir, settings=None, created=None, allow_unreliab
             extras["diagnostics"]["retried"] = retried
         if problems:
             extras["diagnostics"]["unreliable"] = "; ".join(problems)
-        text, document = H.prior_file_text(result, version=version, created=created,
-                                           package_version=package_version,
-                                           database_sha256=database_hash(new_bytes), extras=extras)
-        extras["discrepancy"] = _discrepancy(document, added, discrepancy_draws, settings.seed,
-                                             P.load_priors(versions[previous]) if previous else None,
-                                             database_hash(new_bytes))
-        text, document = H.prior_file_text(result, version=version, created=created,
-                                           package_version=package_version,
-                                           database_sha256=database_hash(new_bytes), extras=extras)
+        new_sha256 = database_hash(new_bytes)
+        fields = dict(version=version, created=created, package_version=package_version, database_sha256=new_sha256)
+        # The new groups first: the discrepancy is re-estimated under them.
+        extras["discrepancy"] = _discrepancy(H.prior_document(result, extras=extras, **fields), added,
+                                             discrepancy_draws, settings.seed,
+                                             P.load_priors(versions[previous]) if previous else None, new_sha256)
+        text, document = H.prior_file_text(result, extras=extras, **fields)
         database = added_tests_path(priors_dir)
         current = database.read_bytes() if database.exists() else b""
         if current != old_bytes:  # under the lock only a hand edit can do this

@@ -81,6 +81,24 @@ MU_NS_LOW = 0.97
 """Lower end of a non-sideswipe test's ``mu/mu0``: the paper's 97 % rule (Data
 Analysis). Six of Appendix 2's 16 non-sideswipe barrier tests were fitted at
 97.4-99.3 %, the rest at 100 %."""
+
+
+def mu_ns_b_from_mean(mean):
+    """``b`` of Beta(1, b) for ``u = (1 - mu/mu0) / (1 - MU_NS_LOW)`` with the group's mean ``mu/mu0``.
+
+    One parameter by the method of moments (``E u = 1 / (1 + b)``); ``a = 1``
+    keeps the density finite at ``mu = mu0``, so the sampler sees no
+    singularity there (a Beta with ``b < 1`` in ``mu/mu0`` itself has one).
+    """
+    u = min(max((1.0 - float(mean)) / (1.0 - MU_NS_LOW), 0.05), 0.9)
+    return 1.0 / u - 1.0
+
+
+def near_one_moments(b):
+    """Mean and variance of ``1 - (1 - MU_NS_LOW) u``, ``u ~ Beta(1, b)`` (plain arithmetic: NumPy or JAX)."""
+    width = 1.0 - MU_NS_LOW
+    return 1.0 - width / (1.0 + b), width**2 * b / ((1.0 + b) ** 2 * (2.0 + b))
+
 GROUPS = ("barrier_sideswipe", "barrier_non_sideswipe", "vehicle_sideswipe", "vehicle_non_sideswipe")
 """The four groups, in the order they are written."""
 

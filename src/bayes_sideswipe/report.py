@@ -286,13 +286,9 @@ def _speed_entries(rec):
 
 def _figures(rec):
     """The figures of this reconstruction: :data:`FIGURES`, and ``scene`` when the case has scene evidence."""
-    return FIGURES + (("scene",) if inference_drag_sites(rec.case) else ())
-
-
-def inference_drag_sites(case):
     from .inference import drag_sites
 
-    return drag_sites(case)
+    return FIGURES + (("scene",) if drag_sites(rec.case) else ())
 
 
 def make_figures(rec, folder, *, reference=None, reference_label="reference"):

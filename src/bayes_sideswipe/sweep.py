@@ -71,7 +71,8 @@ def sweep_task(job):
     _task_setup()
     with _TASK_LOCK:
         t0 = time.perf_counter()
-        candidates = E.load_effects(list(BUILT_IN) + [job.user])
+        # Once per process: check's compiled samplers are keyed by the effect objects.
+        candidates = E.load_effects_once(BUILT_IN + (job.user,))
         by = {c.name: c for c in candidates}
         truth_params = {k: v * job.size for k, v in MODERATE[job.effect].items()}
         hidden = ((by[job.effect],), (truth_params,)) if job.effect != "none" and job.size else ((), ())

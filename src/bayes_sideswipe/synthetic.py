@@ -58,7 +58,7 @@ def _mu_near_one(x, ab):
     a draw ``x`` of the group's Beta(ab) by its quantile: the random stream is the same as when this was 1."""
     from scipy import stats
 
-    from .inference import MU_NS_LOW, mu_ns_b_from_mean
+    from .priors import MU_NS_LOW, mu_ns_b_from_mean
 
     u = stats.beta(1.0, mu_ns_b_from_mean(ab[0] / (ab[0] + ab[1]))).ppf(stats.beta(*ab).cdf(x))
     return float(1.0 - (1.0 - MU_NS_LOW) * u)
