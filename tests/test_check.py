@@ -144,7 +144,7 @@ def test_learned_populations_move_toward_the_database():
     f = C.fit(data, (), settings)
     assert {"pop_logit_mean", "pop_log_conc", "mu_ns_log_b"} <= set(f.samples)
     _, mu_ab, b = C.population_ab(f.samples, data)
-    prior = data["pop_ab"][2, 0] / data["pop_ab"][2].sum()
+    prior = data["mu_ab"][0, 0] / data["mu_ab"][0].sum()
     learned = mu_ab[0, 0] / mu_ab[0].sum()
     tests = truth["tests"]
     true_mean = tests[tests.group == "sideswipe"].mu_frac.mean()

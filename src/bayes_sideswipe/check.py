@@ -57,7 +57,7 @@ class Settings:
     priors_version: int = 1
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
-    population: str = "fixed"  # per-test e, mu/mu0 priors: "fixed" (the group priors) or "learned" (see model)
+    population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model) or "fixed" (the group priors)
 
 
 POPULATIONS = ("fixed", "learned")
@@ -89,8 +89,6 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         # test keeps both sites (the unused one a pseudo-prior), so every test has the same sites.
         "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
         "ns_b": np.full(len(gidx), mu_ns_b_from_mean(table["mu_frac"][1][0] / table["mu_frac"][1].sum())),
-        # Where the populations are learned (Settings.population), the group priors centre them.
-        "pop_ab": np.stack([table["e"][0], table["e"][1], table["mu_frac"][0]]),  # e SS, e NS, mu SS
         "sideswipe": gidx == 0,
         "phi_nom": arrays["phi"], "phi_sd": phi_sd,
         # A measured d (sigma_d given) is latent around its measurement; otherwise the record's d is used.
@@ -130,9 +128,10 @@ def mu_used(samples, data):
 def model(data, effects=(), population="fixed"):
     """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal channels.
 
-    ``population="fixed"``: each test's e and mu/mu0 have its group's prior
-    (Beta; non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``). ``"learned"``:
-    from group populations learned from the tests (:func:`_learned_population`).
+    Each test's e has its group's prior (Beta). ``population="fixed"``: its
+    mu/mu0 too (non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``);
+    ``"learned"`` (the default of :class:`Settings`): from group populations
+    learned from the tests (:func:`_learned_population`).
     """
     import jax.numpy as jnp
     import numpyro
@@ -143,17 +142,17 @@ def model(data, effects=(), population="fixed"):
     loc, sd, lo, hi = K_PRIOR
     learned = population == "learned"
     with numpyro.plate("tests", n):
+        e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
         if learned:  # densities: the population factor below
-            e, mu, u = (numpyro.sample(site, dist.Uniform(0.0, 1.0)) for site in ("e", "mu_frac", "mu_ns_u"))
+            mu, u = (numpyro.sample(site, dist.Uniform(0.0, 1.0)) for site in ("mu_frac", "mu_ns_u"))
         else:
-            e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
             mu = numpyro.sample("mu_frac", dist.Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
             u = numpyro.sample("mu_ns_u", dist.Beta(1.0, data["ns_b"]))
         z = numpyro.sample("phi_z", dist.Normal(0.0, 1.0))
         k = numpyro.sample("k", dist.TruncatedNormal(loc, sd, low=lo, high=hi))
         zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
     if learned:
-        numpyro.factor("population", _learned_population(data, e, mu, u))
+        numpyro.factor("population", _learned_population(data, mu, u))
     mu = jnp.where(data["sideswipe"], mu, 1.0 - (1.0 - MU_NS_LOW) * u)
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
@@ -162,19 +161,20 @@ def model(data, effects=(), population="fixed"):
     numpyro.factor("loglik", jnp.sum(ll))
 
 
-def _learned_population(data, e, mu, u):
-    """log density of the tests' e, mu/mu0 under group populations learned from them (issue 11).
+def _learned_population(data, mu, u):
+    """log density of the tests' mu/mu0 under group populations learned from them (issue 11).
 
-    Per group a Beta *mean* of e (its concentration kept at the group
-    prior's: learning it too coupled the tests at e near 0 to it and took
-    2.5x the leapfrog steps), a Beta mean and concentration of the sideswipe
-    mu/mu0, and ``b`` of the non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``;
-    centred on the group priors, sd :data:`POPULATION_SD` on the logit mean,
-    log concentration and log b. Why: the fixed group priors biased a shared
-    effect's size on databases whose e and mu/mu0 were spread unlike them (a
-    contact moment's lam 0.081 [0.074, 0.089] for a truth of 0.1, one
-    off-model database; learned: 0.100 [0.088, 0.117]; docs/criticism.md).
-    Each test keeps all three sites; the one its group does not use is
+    e keeps its group's prior (:func:`model`). The sideswipe mu/mu0 gets a Beta whose mean
+    and concentration are learned, the non-sideswipe ``1 - 0.03 u``,
+    ``u ~ Beta(1, b)``, a learned ``b``; centred on the group priors, sd
+    :data:`POPULATION_SD` on the logit mean, log concentration and log b. Why:
+    the fixed group priors biased a shared effect's size on databases whose
+    mu/mu0 were spread unlike them (a contact moment's lam 0.081 [0.074,
+    0.089] for a truth of 0.1, one off-model database; docs/criticism.md).
+    Why not e as well: a learned e mean per group mixed slowly on the
+    in-model suite (its logit mean at R-hat 1.013-1.025, bulk ESS 180-350;
+    centred, non-centred and with a dense block alike; docs/criticism.md).
+    Each test keeps both mu sites; the one its group does not use is
     Uniform(0, 1) with no factor.
     """
     import jax
@@ -182,33 +182,28 @@ def _learned_population(data, e, mu, u):
     import numpyro
     import numpyro.distributions as dist
 
-    ab0 = data["pop_ab"]
-    logit_m = numpyro.sample("pop_logit_mean", dist.Normal(jnp.log(ab0[:, 0] / ab0[:, 1]), POPULATION_SD).to_event(1))
-    log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(ab0[2].sum()), POPULATION_SD))
+    a0, b0 = data["mu_ab"][0]  # the sideswipe group prior
+    logit_m = numpyro.sample("pop_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD))
+    log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
-    m = jax.nn.sigmoid(logit_m)
-    c = jnp.stack([ab0[0].sum(), ab0[1].sum(), jnp.exp(log_c)])
-    ss = data["sideswipe"]
-    g = jnp.where(ss, 0, 1)
-    lp_e = dist.Beta(m[g] * c[g], (1.0 - m[g]) * c[g]).log_prob(e)
-    lp_mu = jnp.where(ss, dist.Beta(m[2] * c[2], (1.0 - m[2]) * c[2]).log_prob(mu),
+    m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
+    lp_mu = jnp.where(data["sideswipe"], dist.Beta(m * c, (1.0 - m) * c).log_prob(mu),
                       dist.Beta(1.0, jnp.exp(log_b)).log_prob(u))
-    return jnp.sum(lp_e + lp_mu)
+    return jnp.sum(lp_mu)
 
 
 def population_ab(samples, data):
     """Per-test Beta (a, b) of e and mu/mu0 and the non-sideswipe b: the group priors, or, where the
-    populations were learned, their posterior medians."""
+    mu/mu0 population was learned, its posterior medians."""
     if "pop_logit_mean" not in samples:
         return data["e_ab"], data["mu_ab"], data["ns_b"]
-    s = {k: np.asarray(v).reshape((-1,) + np.shape(v)[2:]) for k, v in samples.items()}
-    m = 1.0 / (1.0 + np.exp(-np.median(s["pop_logit_mean"], 0)))
-    ab0 = np.asarray(data["pop_ab"])
-    c = np.array([ab0[0].sum(), ab0[1].sum(), np.exp(np.median(s["pop_log_conc"]))])
-    ab = np.stack([m * c, (1.0 - m) * c], -1)  # rows: e SS, e NS, mu SS
-    g = np.where(data["sideswipe"], 0, 1)
-    b = np.full(len(g), float(np.exp(np.median(s["mu_ns_log_b"]))))
-    return ab[g], np.broadcast_to(ab[2], ab[g].shape), b
+    s = {k: np.asarray(v).reshape(-1) for k, v in samples.items() if k in ("pop_logit_mean", "pop_log_conc",
+                                                                          "mu_ns_log_b")}
+    m = 1.0 / (1.0 + np.exp(-np.median(s["pop_logit_mean"])))
+    c = np.exp(np.median(s["pop_log_conc"]))
+    n = len(data["sideswipe"])
+    return (data["e_ab"], np.tile([m * c, (1.0 - m) * c], (n, 1)),
+            np.full(n, float(np.exp(np.median(s["mu_ns_log_b"])))))
 
 
 _SAMPLERS = {}

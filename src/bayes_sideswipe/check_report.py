@@ -288,9 +288,9 @@ def add_cli_arguments(p):
     p.add_argument("--phi-prior-sd", type=float, default=0.0,
                    help="deg; sd of phi around a record's non-measured phi (0: fixed, as the paper's fitted values)")
     p.add_argument("--max-effects", type=int, help="forward-selection steps (default 2)")
-    p.add_argument("--population", choices=("fixed", "learned"), default="fixed",
-                   help="per-test e, mu/mu0: the group priors (fixed, default) or group populations learned from "
-                        "the tests, centred on them (learned; docs/criticism.md, issue 11)")
+    p.add_argument("--population", choices=("fixed", "learned"), default="learned",
+                   help="per-test mu/mu0: group populations learned from the tests, centred on the group priors "
+                        "(learned, default; docs/criticism.md, issue 11) or the group priors themselves (fixed)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)

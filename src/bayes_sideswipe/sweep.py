@@ -46,7 +46,7 @@ class Job:
     chains: int = 4
     warmup: int = 500
     draws: int = 750
-    population: str = "fixed"  # check.Settings.population
+    population: str = "learned"  # check.Settings.population
 
 
 def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
@@ -147,8 +147,8 @@ def add_cli_arguments(p):
     p.add_argument("--level", default="full", help="instrumentation level of the synthetic tests (default full)")
     for name, default in (("chains", 4), ("warmup", 500), ("draws", 750)):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
-    p.add_argument("--population", choices=("fixed", "learned"), default="fixed",
-                   help="check's per-test e, mu/mu0: group priors (fixed) or populations learned from the tests")
+    p.add_argument("--population", choices=("fixed", "learned"), default="learned",
+                   help="check's per-test mu/mu0: populations learned from the tests (default) or the group priors")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
