@@ -175,3 +175,18 @@ def test_a_second_kept_effect_that_is_not_the_runner_up_is_listed():
                  ident(leading=("tire_impulse", "contact_moment")))
     check_common(c)
     assert c["named"] == "tire_impulse" and "marker_offset is kept as well (ELPD-LOO +25.0 ± 10.0)" in c["text"]
+
+
+def test_a_record_without_group_is_refused_not_taken_as_a_sideswipe():
+    """Issue 11: the group decides the mu/mu0 law, so a missing group is an error that names the tests."""
+    from bayes_sideswipe import synthetic
+    from bayes_sideswipe.errors import InputError
+
+    records, _ = synthetic.generate(6, seed=1)
+    records = records.copy()
+    records.loc[[1, 4], "group"] = None
+    ids = [str(records.test_id[1]), str(records.test_id[4])]
+    with pytest.raises(InputError) as err:
+        C.prepare(records, source="mine.csv")
+    assert f"mine.csv: column 'group' is missing for test(s) {ids}" in str(err.value)
+    C.prepare(records.drop(index=[1, 4]), source="mine.csv")  # the rest is accepted

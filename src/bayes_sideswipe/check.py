@@ -74,6 +74,11 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     arrays = I.records_to_arrays(records, source=source)
     priors = load_priors(version=settings.priors_version)
     ab = {g: group_density_params(priors, f"barrier_{g}") for g in ("sideswipe", "non_sideswipe")}
+    missing = [t for t, g in zip(arrays["test_id"], arrays["group"]) if not g]
+    if missing:  # not silently "sideswipe" (issue 11): the group decides the mu/mu0 law
+        raise InputError(f"{source}: column 'group' is missing for test(s) {missing}: the check needs each barrier "
+                         "test's group, sideswipe or non_sideswipe (the paper's rule: mu/mu0 below 97 % is a "
+                         "sideswipe); a per-test mixture over the two groups is not built yet")
     unknown = sorted(set(arrays["group"]) - set(ab))
     if unknown:
         raise InputError(f"{source}: column 'group': unknown group(s) {unknown}; expected sideswipe or non_sideswipe")

@@ -148,8 +148,7 @@ def records_to_arrays(df, *, source="<tests>"):
         "phi_measured": mask[:, CHANNELS.index("phi_measured")] > 0,
         "accel_x": np.nan_to_num(_col(rows, "accel_x")), "accel_y": np.nan_to_num(_col(rows, "accel_y")),
         "obs": obs, "sigma": sigma, "mask": mask,
-        "group": [str(g) if isinstance(g, str) else "sideswipe" for g in (rows["group"] if "group" in rows
-                                                                           else [None] * n)],
+        "group": [g if isinstance(g, str) else "" for g in (rows["group"] if "group" in rows else [None] * n)],
         "rows": rows,
     }
     keep = mask.any(axis=1)  # rows with fitted parameters only carry nothing to check
