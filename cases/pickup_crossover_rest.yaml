@@ -92,8 +92,12 @@ vehicles:
     post_impact:                  # ASSUMED (no scene data in the paper)
       surface: dry_asphalt
       axles: {front: "1.15 m", rear: "1.55 m", track: "1.60 m"}   # typical crossover, 2.7 m wheelbase
-      wheels:
+      wheels:                     # ASSUMED: the driver braked hard after the impact (ABS at the
+                                  # friction limit, modelled as locked); the struck wheel drags
         left_front: {state: damaged, drag: 0.5, steer: "-5 deg"}
+        right_front: {state: locked}
+        left_rear: {state: locked}
+        right_rear: {state: locked}
     assumptions: >-
       Typical crossover utility vehicle; the paper does not give the vehicle
       data: mass 1750 kg, radius of gyration 1.45 m, impact centre 1.60 m
@@ -134,18 +138,21 @@ evidence:                         # Table 5
     source: tire marks (scene survey, Figure 13)
   - kind: rest_position           # ASSUMED (see the top of this file); scene frame: origin at the impact point
     vehicle: pickup
-    value: {x: "-27.7 m", y: "-5.6 m"}
+    value: {x: "-27.4 m", y: "-5.4 m"}
     source: ASSUMED scene survey (CG placed from the four tire positions)
     # sigma omitted: 0.5 m per coordinate, this project's default for a rest position
   - kind: rest_position
     vehicle: crossover
-    value: {x: "67.4 m", y: "-14.5 m"}
+    value: {x: "36.1 m", y: "-5.2 m"}
     source: ASSUMED scene survey
 
 sampler:
+  # Fewer draws than the base case and sequential chains: every leapfrog step
+  # integrates both trajectories (forward-mode gradients, about 8 ms), so the
+  # run is minutes, not seconds (README, "Scene evidence").
   chains: 4
-  warmup: 1000
+  warmup: 500
   draws: 1000
   seed: 0
-  chain_method: vectorized
+  chain_method: sequential
   target_accept: 0.9

@@ -199,3 +199,40 @@ def test_simulation_based_calibration_rest_position_case_reduced():
     assert 1 <= cov[0.5] * n <= 9, cov
     assert cov[0.9] * n >= 6, cov
     assert cal.rank_uniformity_p() > 0.001
+
+
+def test_laplace_start_gives_chain_starts_in_the_posterior_bulk_and_a_positive_mass_matrix():
+    """Scene cases start NUTS from the Laplace approximation (inference.laplace_start; issue 14)."""
+    from jax.flatten_util import ravel_pytree
+    from numpyro.infer import init_to_uniform
+    from numpyro.infer.util import initialize_model
+    from scipy.stats import chi2
+
+    from bayes_sideswipe import inference
+    from bayes_sideswipe.case import load_case
+    from bayes_sideswipe.priors import load_priors
+
+    case = load_case(CASE)
+    comps = inference.prior_components(load_priors(version=case.collision.priors_version), case.collision)
+    mcmc = inference.build_mcmc(case, comps, progress=False)
+    data = inference.case_data(case, comps)
+    init, cov = inference.laplace_start(mcmc, data, seed=0)
+    chains = case.sampler.chains
+    assert {np.shape(v)[0] for v in init.values()} == {chains}
+    cov = np.asarray(cov)
+    d = cov.shape[0]
+    np.testing.assert_allclose(cov, cov.T, rtol=1e-12, atol=1e-14)
+    assert np.linalg.eigvalsh(cov).min() > 0
+    info = initialize_model(jax.random.PRNGKey(1), mcmc.sampler.model, model_args=(data,),
+                            init_strategy=init_to_uniform(radius=inference.INIT_RADIUS))
+    flat, unravel = ravel_pytree(info.param_info.z)
+    assert len(flat) == d
+    potential = jax.jit(lambda x: info.potential_fn(unravel(x)))
+    starts = np.array([float(potential(ravel_pytree({k: v[c] for k, v in init.items()})[0])) for c in range(chains)])
+    uniform = float(potential(flat))
+    # The starts are Laplace draws widened LAPLACE_SPREAD times: their potential lies within the chi-square
+    # bulk of that Gaussian above the mode (a quadratic approximation), far below a uniform start's.
+    mode = min(starts)  # an upper bound of the mode's potential
+    bound = 0.5 * inference.LAPLACE_SPREAD**2 * chi2(d).ppf(0.999)
+    assert np.all(np.isfinite(starts)) and np.all(starts - mode <= bound), (starts, bound)
+    assert uniform > starts.max(), (uniform, starts)

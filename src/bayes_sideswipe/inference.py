@@ -731,10 +731,71 @@ def run_nuts(case, components, *, progress=True, mcmc=None):
     are read before the next run of the same shape overwrites them.
     """
     mcmc = mcmc or build_mcmc(case, components, progress=progress)
-    run_mcmc(mcmc, jax.random.PRNGKey(case.sampler.seed), case_data(case, components),
+    data = case_data(case, components)
+    init = None
+    if scene_vehicles(case_shape(case, components)):
+        init, cov = laplace_start(mcmc, data, case.sampler.seed)
+        # numpyro reads the kernel's initial inverse mass matrix at each run's init (not compiled in), so
+        # setting it per case keeps one compiled sampler per shape; the block is all sites (dense_mass=True).
+        mcmc.sampler._inverse_mass_matrix = {tuple(sorted(init)): cov}
+    run_mcmc(mcmc, jax.random.PRNGKey(case.sampler.seed), data, init_params=init,
              show_progress=getattr(mcmc, "show_progress", progress),
              extra_fields=("diverging", "energy", "num_steps"))
     return mcmc
+
+
+LAPLACE_STARTS = 8
+LAPLACE_SPREAD = 2.0
+
+
+def laplace_start(mcmc, data, seed):
+    """Chain starts and an initial (dense) inverse mass matrix from the posterior's Laplace approximation.
+
+    For cases with scene evidence (issue 14): a rest position 0.5 m apart over
+    30 m of travel makes the posterior ~100 times narrower in some directions
+    of the unconstrained space than in others (condition number ~2e4 for
+    ``cases/pickup_crossover_rest.yaml``), so NUTS's early warm-up, with a unit
+    mass matrix, ran at the tree-depth limit (1023 leapfrog steps, 10 s per
+    iteration). Here: L-BFGS on the potential from :data:`LAPLACE_STARTS`
+    uniform starts (as the sampler's own), the inverse Hessian at the best
+    mode as the initial mass matrix (warm-up still adapts it), and each chain
+    started at an independent draw from the Laplace Gaussian widened
+    :data:`LAPLACE_SPREAD` times, so that R-hat still sees a chain that finds
+    another mode.
+    """
+    from jax.flatten_util import ravel_pytree
+    from numpyro.infer import init_to_uniform
+    from numpyro.infer.util import initialize_model
+    from scipy.optimize import minimize
+
+    kernel = mcmc.sampler
+    chains = mcmc.num_chains
+    keys = jax.random.split(jax.random.PRNGKey(seed + 7919), LAPLACE_STARTS + 1)
+    starts = []
+    info = None
+    for key in keys[1:]:
+        info = initialize_model(key, kernel.model, model_args=(data,), init_strategy=init_to_uniform(radius=INIT_RADIUS),
+                                forward_mode_differentiation=True)
+        starts.append(info.param_info.z)
+    _, unravel = ravel_pytree(starts[0])
+    potential = jax.jit(lambda x: info.potential_fn(unravel(x)))
+    value_and_grad = jax.jit(jax.value_and_grad(lambda x: info.potential_fn(unravel(x))))
+
+    def fun(x):
+        v, g = value_and_grad(jnp.asarray(x))
+        return float(v), np.nan_to_num(np.asarray(g, dtype=float))
+
+    best = min((minimize(fun, np.asarray(ravel_pytree(z)[0]), jac=True, method="L-BFGS-B") for z in starts),
+               key=lambda r: r.fun if np.isfinite(r.fun) else np.inf)
+    hess = np.asarray(jax.jit(jax.jacfwd(jax.jacfwd(potential)))(jnp.asarray(best.x)))
+    w, v = np.linalg.eigh(0.5 * (hess + hess.T))
+    # A flat or saddle direction gets the sd of the uniform starts' whole span (2 INIT_RADIUS), not infinity.
+    w = np.maximum(w, 1.0 / (2 * INIT_RADIUS) ** 2)
+    cov = (v / w) @ v.T
+    rng = np.random.default_rng(seed)
+    draws = best.x + LAPLACE_SPREAD * rng.multivariate_normal(np.zeros(len(w)), cov, size=chains)
+    # ravel_pytree flattens a dict in sorted key order, as numpyro orders the sites of a dense block.
+    return jax.vmap(unravel)(jnp.asarray(draws)), jnp.asarray(cov)
 
 
 def prior_draws(case, components, n, rng, seed=0):
