@@ -8,7 +8,8 @@
 # base case (pickup 59.4 km/h, e = 0.04, mu/mu0 = 77 %, Gamma = 83 deg),
 # which reproduces the paper's departure angles (167.4 deg, -8.1 deg), with
 # the post-impact wheel states below and the dry-asphalt mid-range drag
-# factor 0.715, rounded to 0.1 m. They are consistent with the departure
+# factor 0.715, rounded to 0.1 m (python bench/assumed_rest_positions.py
+# prints them). They are consistent with the departure
 # angles by construction; what they add is the distance travelled, which
 # the angles alone do not give. See README, "Scene evidence".
 #
