@@ -179,6 +179,8 @@ def _learned_population(data, mu, u):
     Why not e as well: a learned e mean per group mixed slowly on the
     in-model suite (its logit mean at R-hat 1.013-1.025, bulk ESS 180-350;
     centred, non-centred and with a dense block alike; docs/criticism.md).
+    The price: off model, the contact moment's size is covered in 3 of 10
+    databases with mu/mu0 alone learned, 10 of 10 with e learned too.
     Each test keeps both mu sites; the one its group does not use is
     Uniform(0, 1) with no factor.
     """
