@@ -659,6 +659,11 @@ def enable_compilation_cache():
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # A size limit makes JAX hold a file lock (the filelock package) around each cache read and write.
+    # Without one it writes entries in place, unlocked, and a process that reads an entry another is
+    # still writing deserialises a partial file and aborts: seen with `sweep --workers 2` running beside
+    # the test suite. 8 GiB: far above what this package compiles, so in practice nothing is evicted.
+    jax.config.update("jax_compilation_cache_max_size", 8 * 2**30)
     return folder
 
 
