@@ -777,14 +777,15 @@ def laplace_start(mcmc, data, seed):
     chains = mcmc.num_chains
     keys = jax.random.split(jax.random.PRNGKey(seed + 7919), LAPLACE_STARTS + 1)
     starts = []
-    info = None
     for key in keys[1:]:
         info = initialize_model(key, kernel.model, model_args=(data,), init_strategy=init_to_uniform(radius=INIT_RADIUS),
                                 forward_mode_differentiation=True)
         starts.append(info.param_info.z)
     _, unravel = ravel_pytree(starts[0])
-    potential = jax.jit(lambda x: info.potential_fn(unravel(x)))
-    value_and_grad = jax.jit(jax.value_and_grad(lambda x: info.potential_fn(unravel(x))))
+    def potential(x):
+        return info.potential_fn(unravel(x))
+
+    value_and_grad = jax.jit(jax.value_and_grad(potential))
 
     def fun(x):
         v, g = value_and_grad(jnp.asarray(x))
