@@ -15,3 +15,40 @@ def barrier():
 def vehicle():
     """Appendix 2, Part 2: the 9 vehicle-to-vehicle tests, 18 rows (SI)."""
     return database.load_vehicle_tests()
+
+
+# --- model criticism on databases with a hidden effect (tests/test_check_*.py) ---
+# One `check` per database, computed once per test module; the modules are split so that
+# pytest-xdist's loadfile runs them on both workers, and no process compiles every sampler.
+
+
+@pytest.fixture(scope="module")
+def check_candidates():
+    from bayes_sideswipe import effects
+    from check_databases import USER_EFFECT
+
+    return effects.load_effects(["tire_impulse", "contact_moment", "marker_offset", USER_EFFECT])
+
+
+@pytest.fixture(scope="module")
+def hidden_check(check_candidates):
+    """``hidden_check(effect, params, level)``: the check's report on a 40-test synthetic database."""
+    import json
+
+    from bayes_sideswipe import check, synthetic
+    from check_databases import SEED
+
+    cache = {}
+    by = {c.name: c for c in check_candidates}
+
+    def get(hidden=None, params=None, level="full"):
+        key = (hidden, json.dumps(params, sort_keys=True), level)
+        if key not in cache:
+            effects = (by[hidden],) if hidden else ()
+            records, truth = synthetic.generate(40, effects=effects, effect_params=(params,) if hidden else (),
+                                                level=level, seed=SEED)
+            settings = check.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1)
+            cache[key] = check.run_check(records, check_candidates, settings, source=f"synthetic {key}")
+        return cache[key]
+
+    return get

@@ -1,0 +1,63 @@
+"""Model criticism: reproducibility, learned populations and the ``check`` command.
+
+Databases and fixtures: tests/check_databases.py and conftest.py.
+"""
+
+import numpy as np
+import pytest
+from check_databases import SEED
+
+from bayes_sideswipe import check as C
+from bayes_sideswipe import synthetic
+
+pytestmark = pytest.mark.slow
+
+
+# A short run: determinism does not depend on its length, and the learned-population test
+# below reuses its compiled sampler (same settings, same database size).
+SHORT = {"chains": 1, "warmup": 150, "draws": 150}
+
+
+def test_same_seed_same_numbers():
+    records, truth = synthetic.generate(40, seed=SEED)
+    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], **SHORT)
+    data, _ = C.prepare(records, settings)
+    a = C.fit(data, (), settings)
+    b = C.fit(data, (), settings)
+    np.testing.assert_array_equal(a.samples["e"], b.samples["e"])
+    assert a.elpd == b.elpd
+
+
+def test_learned_populations_move_toward_the_database():
+    """population="learned" (issue 11): on an off-model database (sideswipe mu/mu0 uniform on [0.6, 0.97], not the
+    prior's Beta), the learned sideswipe mean moves from the prior's toward the database's; "fixed" keeps the prior."""
+    records, truth = synthetic.generate(40, seed=SEED, nuisance="off")
+    settings = C.Settings(population="learned", **SHORT)
+    data, _ = C.prepare(records, settings)
+    f = C.fit(data, (), settings)
+    assert {"pop_logit_mean", "pop_log_conc", "mu_ns_log_b"} <= set(f.samples)
+    _, mu_ab, b = C.population_ab(f.samples, data)
+    prior = data["mu_ab"][0, 0] / data["mu_ab"][0].sum()
+    learned = mu_ab[0, 0] / mu_ab[0].sum()
+    tests = truth["tests"]
+    true_mean = tests[tests.group == "sideswipe"].mu_frac.mean()
+    print("sideswipe mu/mu0 mean: prior", prior, "learned", learned, "database", true_mean, "ns b", b[0])
+    assert abs(learned - true_mean) < 0.5 * abs(prior - true_mean)
+    fixed = C.population_ab({}, data)
+    np.testing.assert_array_equal(fixed[1], data["mu_ab"])
+
+
+def test_check_command_end_to_end(tmp_path, capsys):
+    from bayes_sideswipe.cli import main
+
+    csv = tmp_path / "hidden.csv"
+    assert main(["synthetic", "--out", str(csv), "--hidden", "marker_offset:dx=0.35,dy=0.25", "--seed", "7"]) == 0
+    out = tmp_path / "out"
+    code = main(["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset", "--out", str(out),
+                 "--max-effects", "1", "--no-progress", "--history", str(tmp_path / "h.json")])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "CONCLUSION: marker_offset" in text
+    assert {p.name for p in out.iterdir()} >= {"check.json", "tests_base.csv", "tests_final.csv", "calibration.png",
+                                               "residuals_vs_covariates.png", "residuals_by_channel.png",
+                                               "error_history.png"}
