@@ -1,8 +1,34 @@
 """Shared fixtures: the shipped IIHS database (Appendix 2), loaded once per session."""
 
+import gc
+import sys
+
 import pytest
 
 from bayes_sideswipe import database
+
+
+@pytest.fixture(scope="module", autouse=True)
+def release_compiled_code():
+    """After each test module, drop this process's compiled samplers and jitted functions.
+
+    A pytest-xdist worker runs many modules; each compiled XLA executable keeps its
+    JIT code mapped, and a worker that had compiled every module's samplers (about
+    5 GB resident) aborted inside XLA while compiling or loading one more.
+    """
+    yield
+    import jax
+
+    for name, module in list(sys.modules.items()):
+        if name.startswith("bayes_sideswipe"):
+            for value in list(vars(module).values()):
+                if callable(getattr(value, "cache_clear", None)):
+                    value.cache_clear()  # functools caches of jitted functions
+            for attr in ("_SAMPLERS", "_COMPILED"):
+                if isinstance(getattr(module, attr, None), dict):
+                    getattr(module, attr).clear()
+    jax.clear_caches()
+    gc.collect()
 
 
 @pytest.fixture(scope="session")

@@ -395,19 +395,20 @@ def test_rows_enter_by_measurements_or_fitted_values(tmp_path):
 
 
 def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
-    import jax
+    """At a draw from the prior (evaluated eagerly: initialize_model would compile the whole model twice, ~1 min)."""
     import numpyro
-    from numpyro.infer.util import initialize_model
+    from numpyro import handlers
+    from numpyro.infer.util import log_density
 
     numpyro.enable_x64()
     rows, fitted, _, n_groups = H.prepare_tests(added=_records(tmp_path, synthetic_rows(2, 3) + FITTED_ROWS))
     data = H.model_data(rows, fitted, n_groups=n_groups)
-    info = initialize_model(jax.random.PRNGKey(0), H.model, model_args=(data,))
-    assert np.isfinite(float(info.potential_fn(info.param_info.z)))
-    assert info.param_info.z["e_zf"].shape == (11,) and info.param_info.z["e_zg"].shape == (4,)
-    info = initialize_model(jax.random.PRNGKey(0), H.model, model_args=(data,), model_kwargs={"e_population": "beta"})
-    assert np.isfinite(float(info.potential_fn(info.param_info.z)))
-    assert info.param_info.z["e_fitted"].shape == (11,)
+    for kwargs, shapes in (({}, {"e_zf": (11,), "e_zg": (4,)}), ({"e_population": "beta"}, {"e_fitted": (11,)})):
+        trace = handlers.trace(handlers.seed(H.model, 0)).get_trace(data, **kwargs)
+        params = {k: v["value"] for k, v in trace.items() if v["type"] == "sample" and not v["is_observed"]}
+        assert {k: params[k].shape for k in shapes} == shapes
+        lp, _ = log_density(H.model, (data,), kwargs, params)
+        assert np.isfinite(float(lp))
 
 
 def test_vehicle_rows_must_agree_and_rows_must_be_usable(tmp_path):
