@@ -8,6 +8,17 @@ import pytest
 from bayes_sideswipe import database
 
 
+def pytest_collection_modifyitems(config, items):
+    """Modules with slow tests first (stable: each module keeps its order).
+
+    pytest-xdist's loadfile hands out modules in collection order; starting the
+    long ones first lets the two workers finish together instead of one waiting
+    on the last long module.
+    """
+    slow = {item.module.__name__ for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.module.__name__ not in slow)
+
+
 @pytest.fixture(scope="module", autouse=True)
 def release_compiled_code():
     """After each test module, drop this process's compiled samplers and jitted functions.

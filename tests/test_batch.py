@@ -152,6 +152,7 @@ def test_sbc_on_dask_and_validate_on_an_executor(cases, cluster):
     assert table.median_kmh.iloc[0] != table.median_kmh.iloc[1]
 
 
+@pytest.mark.slow
 def test_sweep_serial_and_on_dask_give_the_same_rows(cluster, tmp_path, capsys):
     """The hidden-effect sweep is a command on the same executors: one database, same bytes both ways."""
     from bayes_sideswipe import sweep
