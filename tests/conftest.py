@@ -1,4 +1,4 @@
-"""Shared fixtures: the shipped IIHS database (Appendix 2), loaded once per session."""
+"""Shared fixtures (the shipped IIHS database, the model-criticism checks) and the suite's scheduling hooks."""
 
 import gc
 import sys
