@@ -482,6 +482,12 @@ def predict(shape, data, speeds, e, mu_frac, gamma_test, values=None, observed=N
     return jnp.stack(out), admissible
 
 
+_predict_jit = jax.jit(predict, static_argnums=0)
+"""The model's :func:`predict`, jitted: numpyro evaluates the model eagerly (finding each chain's start,
+tracing it); one compiled call per shape there replaces op-by-op dispatch through PIM and the trajectory
+(hundreds of small compiles, 20-40 s per run of a scene case). Inside the compiled sampler it is inlined."""
+
+
 def total_sigma(data, pred, group=0):
     """Measurement sd and the group's model discrepancy in quadrature: ``sqrt(sigma^2 + a^2 + (r pred)^2)``.
 
@@ -599,7 +605,7 @@ def model(shape, data):
     log_prior = _component_log_prior(shape.sideswipe, data, e, mu_frac, gamma)
     preds, log_liks = [], []
     for g, ss in enumerate(shape.sideswipe):
-        pred, admissible = predict(shape, data, speeds, e, mu_frac if ss else mu_ns, gamma, values, obs)
+        pred, admissible = _predict_jit(shape, data, speeds, e, mu_frac if ss else mu_ns, gamma, values, obs)
         preds.append(pred)
         # Outside PIM's admissible set there is no physical solution: zero density.
         log_liks.append(jnp.where(admissible, dist.Normal(pred, total_sigma(data, pred, g)).log_prob(obs), -jnp.inf))
@@ -768,32 +774,21 @@ def laplace_start(mcmc, data, seed):
     :data:`LAPLACE_SPREAD` times, so that R-hat still sees a chain that finds
     another mode.
     """
-    from jax.flatten_util import ravel_pytree
-    from numpyro.infer import init_to_uniform
-    from numpyro.infer.util import initialize_model
     from scipy.optimize import minimize
 
-    kernel = mcmc.sampler
     chains = mcmc.num_chains
-    keys = jax.random.split(jax.random.PRNGKey(seed + 7919), LAPLACE_STARTS + 1)
-    starts = []
-    for key in keys[1:]:
-        info = initialize_model(key, kernel.model, model_args=(data,), init_strategy=init_to_uniform(radius=INIT_RADIUS),
-                                forward_mode_differentiation=True)
-        starts.append(info.param_info.z)
-    _, unravel = ravel_pytree(starts[0])
-    def potential(x):
-        return info.potential_fn(unravel(x))
-
-    value_and_grad = jax.jit(jax.value_and_grad(potential))
+    dim, unravel, value_and_grad, hessian = _laplace_functions(mcmc, data)
+    keys = jax.random.split(jax.random.PRNGKey(seed + 7919), LAPLACE_STARTS)
+    # Uniform in (-r, r) of the unconstrained space, as the sampler's own init_to_uniform.
+    starts = [np.asarray(jax.random.uniform(key, (dim,), minval=-INIT_RADIUS, maxval=INIT_RADIUS)) for key in keys]
 
     def fun(x):
-        v, g = value_and_grad(jnp.asarray(x))
+        v, g = value_and_grad(jnp.asarray(x), data)
         return float(v), np.nan_to_num(np.asarray(g, dtype=float))
 
-    best = min((minimize(fun, np.asarray(ravel_pytree(z)[0]), jac=True, method="L-BFGS-B") for z in starts),
+    best = min((minimize(fun, x0, jac=True, method="L-BFGS-B") for x0 in starts),
                key=lambda r: r.fun if np.isfinite(r.fun) else np.inf)
-    hess = np.asarray(jax.jit(jax.jacfwd(jax.jacfwd(potential)))(jnp.asarray(best.x)))
+    hess = np.asarray(hessian(jnp.asarray(best.x), data))
     w, v = np.linalg.eigh(0.5 * (hess + hess.T))
     # A flat or saddle direction gets the sd of the uniform starts' whole span (2 INIT_RADIUS), not infinity.
     w = np.maximum(w, 1.0 / (2 * INIT_RADIUS) ** 2)
@@ -802,6 +797,33 @@ def laplace_start(mcmc, data, seed):
     draws = best.x + LAPLACE_SPREAD * rng.multivariate_normal(np.zeros(len(w)), cov, size=chains)
     # ravel_pytree flattens a dict in sorted key order, as numpyro orders the sites of a dense block.
     return jax.vmap(unravel)(jnp.asarray(draws)), jnp.asarray(cov)
+
+
+def _laplace_functions(mcmc, data):
+    """``(dim, unravel, value_and_grad, hessian)`` of the potential in ``(x, data)``, kept on the sampler.
+
+    The data are an argument, not constants, so every case of the sampler's shape reuses one
+    compilation (an SBC of a rest-position case compiled the optimiser's gradient and Hessian
+    afresh for each simulation before).
+    """
+    fns = getattr(mcmc, "laplace_functions", None)
+    if fns is None:
+        from jax.flatten_util import ravel_pytree
+        from numpyro.infer import init_to_uniform
+        from numpyro.infer.util import initialize_model, potential_energy
+
+        model = mcmc.sampler.model
+        info = initialize_model(jax.random.PRNGKey(0), model, model_args=(data,),
+                                init_strategy=init_to_uniform(radius=INIT_RADIUS), forward_mode_differentiation=True)
+        flat, unravel = ravel_pytree(info.param_info.z)
+
+        def potential(x, d):
+            return potential_energy(model, (d,), {}, unravel(x))
+
+        fns = (flat.shape[0], unravel, jax.jit(jax.value_and_grad(potential)),
+               jax.jit(jax.jacfwd(jax.jacfwd(potential))))
+        mcmc.laplace_functions = fns
+    return fns
 
 
 def prior_draws(case, components, n, rng, seed=0):
