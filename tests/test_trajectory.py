@@ -2,7 +2,6 @@
 
 import functools
 import math
-import os
 
 import jax
 import jax.numpy as jnp
@@ -181,11 +180,11 @@ def test_predict_runs_the_trajectory_from_pim_separation():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("BAYES_SIDESWIPE_SBC_REST"),
-                    reason="opt-in (BAYES_SIDESWIPE_SBC_REST=1): NUTS through the trajectory compiles for ~90 s and "
-                           "runs ~5 s per simulation on 2 cores, beyond CI's budget")
 def test_simulation_based_calibration_rest_position_case_reduced():
-    """Reduced SBC of a rest-position case (the full one: python bench/sbc.py --case tests/data/barrier_rest.yaml): one compiled sampler, 10 simulations."""
+    """Reduced SBC of a rest-position case (the full one: python bench/sbc.py --case tests/data/barrier_rest.yaml).
+
+    One compiled sampler and one compiled Laplace start for all 10 simulations (about 160 s on 2 cores;
+    511 s when the start was compiled per simulation)."""
     import dataclasses
 
     from bayes_sideswipe.calibration import simulate_and_reconstruct
