@@ -485,7 +485,8 @@ def predict(shape, data, speeds, e, mu_frac, gamma_test, values=None, observed=N
 _predict_jit = jax.jit(predict, static_argnums=0)
 """The model's :func:`predict`, jitted: numpyro evaluates the model eagerly (finding each chain's start,
 tracing it); one compiled call per shape there replaces op-by-op dispatch through PIM and the trajectory
-(hundreds of small compiles, 20-40 s per run of a scene case). Inside the compiled sampler it is inlined."""
+(hundreds of small compiles, 20-40 s per run of a scene case). Inside the compiled sampler it is a nested
+call; the draws differ from the unjitted form's in the digits, not in distribution (README, Performance)."""
 
 
 def total_sigma(data, pred, group=0):
