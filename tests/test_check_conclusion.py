@@ -2,6 +2,7 @@
 
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from bayes_sideswipe import check as C
@@ -177,8 +178,9 @@ def test_a_second_kept_effect_that_is_not_the_runner_up_is_listed():
     assert c["named"] == "tire_impulse" and "marker_offset is kept as well (ELPD-LOO +25.0 ± 10.0)" in c["text"]
 
 
-def test_a_record_without_group_is_refused_not_taken_as_a_sideswipe():
-    """Issue 11: the group decides the mu/mu0 law, so a missing group is an error that names the tests."""
+def test_a_record_without_group_is_a_mixture_not_taken_as_a_sideswipe():
+    """Issue 11: the group decides the mu/mu0 law, so a record without one gets both (a per-test mixture;
+    tests/test_check_groups.py fits it); with the group's e prior it is an error that names the file and tests."""
     from bayes_sideswipe import synthetic
     from bayes_sideswipe.errors import InputError
 
@@ -186,7 +188,12 @@ def test_a_record_without_group_is_refused_not_taken_as_a_sideswipe():
     records = records.copy()
     records.loc[[1, 4], "group"] = None
     ids = [str(records.test_id[1]), str(records.test_id[4])]
+    data, meta = C.prepare(records, source="mine.csv")
+    assert data["open_group"].tolist() == [False, True, False, False, True, False]
+    assert [meta["arrays"]["group"][i] for i in (1, 4)] == [C.OPEN_GROUP] * 2
+    assert not data["sideswipe"][[1, 4]].any()  # not silently a sideswipe: the mixture decides
+    np.testing.assert_allclose(data["logit_p_sideswipe"], np.log(24 / 16))  # v1: 24 sideswipe, 16 not
     with pytest.raises(InputError) as err:
-        C.prepare(records, source="mine.csv")
+        C.prepare(records, C.Settings(e_prior="group"), source="mine.csv")
     assert f"mine.csv: column 'group' is missing for test(s) {ids}" in str(err.value)
-    C.prepare(records.drop(index=[1, 4]), source="mine.csv")  # the rest is accepted
+    C.prepare(records.drop(index=[1, 4]), C.Settings(e_prior="group"), source="mine.csv")  # the rest is accepted

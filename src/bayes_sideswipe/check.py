@@ -58,9 +58,12 @@ class Settings:
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
     population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model) or "fixed" (the group priors)
+    e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)) or "group" (the group prior's Beta); see prepare
 
 
 POPULATIONS = ("fixed", "learned")
+E_PRIORS = ("weak", "group")
+OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
 
 # --------------------------------------------------------------------------
@@ -74,16 +77,29 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     arrays = I.records_to_arrays(records, source=source)
     priors = load_priors(version=settings.priors_version)
     ab = {g: group_density_params(priors, f"barrier_{g}") for g in ("sideswipe", "non_sideswipe")}
-    missing = [t for t, g in zip(arrays["test_id"], arrays["group"]) if not g]
-    if missing:  # not silently "sideswipe" (issue 11): the group decides the mu/mu0 law
-        raise InputError(f"{source}: column 'group' is missing for test(s) {missing}: the check needs each barrier "
-                         "test's group, sideswipe or non_sideswipe (the paper's rule: mu/mu0 below 97 % is a "
-                         "sideswipe); a per-test mixture over the two groups is not built yet")
-    unknown = sorted(set(arrays["group"]) - set(ab))
+    n_group = {g: priors["groups"][f"barrier_{g}"]["n"] for g in ab}
+    # A record without a group gets a per-test mixture over the two (issue 11): its mu/mu0 law is
+    # sideswipe with the prior file's share of sideswipe barrier tests (24 of 40 in v1), else
+    # non-sideswipe; the report gives each such test's P(sideswipe). Not silently "sideswipe".
+    open_group = np.asarray([not g for g in arrays["group"]])
+    arrays["group"] = [g or OPEN_GROUP for g in arrays["group"]]
+    if open_group.any() and settings.e_prior == "group":
+        raise InputError(f"{source}: column 'group' is missing for test(s) "
+                         f"{[t for t, o in zip(arrays['test_id'], open_group) if o]}, and e_prior 'group' takes e's "
+                         "prior from the group: give their group, or use e_prior 'weak' (the default)")
+    unknown = sorted(set(arrays["group"]) - set(ab) - {OPEN_GROUP})
     if unknown:
         raise InputError(f"{source}: column 'group': unknown group(s) {unknown}; expected sideswipe or non_sideswipe")
+    if settings.e_prior not in E_PRIORS:
+        raise InputError(f"e_prior: expected one of {E_PRIORS}, got {settings.e_prior!r}")
     gidx = np.asarray([0 if g == "sideswipe" else 1 for g in arrays["group"]])
     table = {q: np.asarray([ab["sideswipe"][q], ab["non_sideswipe"][q]]) for q in ("e", "mu_frac")}
+    # e is weak by default (issue 11): the group Betas, fitted to the paper's tests, pulled each
+    # test's e on off-model databases whose e was spread otherwise, and a shared effect absorbed
+    # the pull (a contact moment 0.090 [0.081, 0.101] for a truth of 0.1; with e Uniform(0, 1)
+    # 0.112 [0.096, 0.131]). A learned e population mixed too slowly (docs/criticism.md). Each test's
+    # instruments identify its e; the prior only has to keep it in [0, 1].
+    e_ab = table["e"][gidx] if settings.e_prior == "group" else np.ones((len(gidx), 2))
     phi_sd = np.where(arrays["phi_measured"], PHI_MEASURED_PRIOR_SD, settings.phi_prior_sd)
     model_data = {
         "phys": I.physics_arrays(arrays),
@@ -92,9 +108,10 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         # Beta(1, b)); 6 of the paper's 16 sit at 97.4-99.3 %, and forcing mu = mu0 made check name
         # spurious effects on data whose non-sideswipe tests were not exactly at 1 (issue 11). Each
         # test keeps both sites (the unused one a pseudo-prior), so every test has the same sites.
-        "e_ab": table["e"][gidx], "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
+        "e_ab": e_ab, "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
         "ns_b": np.full(len(gidx), mu_ns_b_from_mean(table["mu_frac"][1][0] / table["mu_frac"][1].sum())),
-        "sideswipe": gidx == 0,
+        "sideswipe": gidx == 0, "open_group": open_group,
+        "logit_p_sideswipe": np.full(len(gidx), math.log(n_group["sideswipe"] / n_group["non_sideswipe"])),
         "phi_nom": arrays["phi"], "phi_sd": phi_sd,
         # A measured d (sigma_d given) is latent around its measurement; otherwise the record's d is used.
         "d_nom": arrays["d"], "d_sd": np.nan_to_num(arrays["sigma_d"]),
@@ -124,19 +141,38 @@ def local_params(z_phi, phi_nom, phi_sd):
     return phi_nom + phi_sd * z_phi
 
 
+def sideswipe_used(samples, data):
+    """Whether each test is a sideswipe in each draw: its group, or for an open-group test the
+    group drawn from its posterior (``sideswipe_z``, :func:`fit`)."""
+    z = samples.get("sideswipe_z")
+    return data["sideswipe"][None] if z is None else np.where(data["open_group"][None], z, data["sideswipe"][None])
+
+
 def mu_used(samples, data):
     """The mu/mu0 each test uses (flat draws): its ``mu_frac`` if sideswipe, ``1 - 0.03 u`` if not."""
     ns = 1.0 - (1.0 - MU_NS_LOW) * samples["mu_ns_u"] if "mu_ns_u" in samples else 1.0
-    return np.where(data["sideswipe"][None], samples["mu_frac"], ns)
+    return np.where(sideswipe_used(samples, data), samples["mu_frac"], ns)
 
 
-def model(data, effects=(), population="fixed"):
+def p_sideswipe(fit_, data, test_ids):
+    """Posterior P(sideswipe) of each open-group test (``{test_id: p}``; empty when every group is given)."""
+    if "sideswipe_z" not in fit_.samples:
+        return {}
+    p = fit_.samples["sideswipe_z"].reshape(-1, len(test_ids)).mean(0)
+    return {t: float(q) for t, q, o in zip(test_ids, p, data["open_group"]) if o}
+
+
+def model(data, effects=(), population="fixed", mixture=False):
     """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal channels.
 
-    Each test's e has its group's prior (Beta). ``population="fixed"``: its
+    Each test's e has ``data["e_ab"]``'s Beta (Uniform(0, 1) by default; :func:`prepare`). ``population="fixed"``: its
     mu/mu0 too (non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``);
     ``"learned"`` (the default of :class:`Settings`): from group populations
-    learned from the tests (:func:`_learned_population`).
+    learned from the tests (:func:`_learned_population`). ``mixture``: some
+    test has no group (``data["open_group"]``); its likelihood is the
+    mixture of the sideswipe and non-sideswipe mu/mu0 (both sites carry their
+    laws, so the unused one is a pseudo-prior and the mixture weight is the
+    likelihood ratio), and ``group_log_odds`` is kept to draw its group.
     """
     import jax.numpy as jnp
     import numpyro
@@ -158,18 +194,28 @@ def model(data, effects=(), population="fixed"):
         zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
     if learned:
         numpyro.factor("population", _learned_population(data, mu, u))
-    mu = jnp.where(data["sideswipe"], mu, 1.0 - (1.0 - MU_NS_LOW) * u)
+    mu_ns = 1.0 - (1.0 - MU_NS_LOW) * u
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
-    pred = predictions(data["phys"], e, mu, phi, k, d, effects, _unpack(effects, flat))
-    ll = data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"])
-    numpyro.factor("loglik", jnp.sum(ll))
+
+    def loglik(mu_frac):  # per test
+        pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat))
+        return jnp.sum(data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"]), -1)
+
+    if not mixture:
+        numpyro.factor("loglik", jnp.sum(loglik(jnp.where(data["sideswipe"], mu, mu_ns))))
+        return
+    ll_s, ll_ns = loglik(mu), loglik(mu_ns)
+    log_odds = numpyro.deterministic("group_log_odds", data["logit_p_sideswipe"] + ll_s - ll_ns)
+    ll_open = ll_ns + jnp.logaddexp(0.0, log_odds) - jnp.logaddexp(0.0, data["logit_p_sideswipe"])
+    numpyro.factor("loglik", jnp.sum(jnp.where(data["open_group"], ll_open,
+                                               jnp.where(data["sideswipe"], ll_s, ll_ns))))
 
 
 def _learned_population(data, mu, u):
     """log density of the tests' mu/mu0 under group populations learned from them (issue 11).
 
-    e keeps its group's prior (:func:`model`). The sideswipe mu/mu0 gets a Beta whose mean
+    e is not learned (its prior is weak by default; :func:`prepare`). The sideswipe mu/mu0 gets a Beta whose mean
     and concentration are learned, the non-sideswipe ``1 - 0.03 u``,
     ``u ~ Beta(1, b)``, a learned ``b``; centred on the group priors, sd
     :data:`POPULATION_SD` on the logit mean, log concentration and log b. Why:
@@ -179,10 +225,10 @@ def _learned_population(data, mu, u):
     Why not e as well: a learned e mean per group mixed slowly on the
     in-model suite (its logit mean at R-hat 1.013-1.025, bulk ESS 180-350;
     centred, non-centred and with a dense block alike; docs/criticism.md).
-    The price: off model, the contact moment's size is covered in 3 of 10
-    databases with mu/mu0 alone learned, 10 of 10 with e learned too.
+    With e at its group prior, off model, the contact moment's size was then
+    covered in 3 of 10 databases (10 of 10 with e learned too): hence the weak e.
     Each test keeps both mu sites; the one its group does not use is
-    Uniform(0, 1) with no factor.
+    Uniform(0, 1) with no factor (an open-group test uses both).
     """
     import jax
     import jax.numpy as jnp
@@ -194,9 +240,9 @@ def _learned_population(data, mu, u):
     log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
     m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
-    lp_mu = jnp.where(data["sideswipe"], dist.Beta(m * c, (1.0 - m) * c).log_prob(mu),
-                      dist.Beta(1.0, jnp.exp(log_b)).log_prob(u))
-    return jnp.sum(lp_mu)
+    lp_s, lp_ns = dist.Beta(m * c, (1.0 - m) * c).log_prob(mu), dist.Beta(1.0, jnp.exp(log_b)).log_prob(u)
+    # an open-group test carries both laws (the mixture in model); a known one only its group's
+    return jnp.sum(jnp.where(data["open_group"], lp_s + lp_ns, jnp.where(data["sideswipe"], lp_s, lp_ns)))
 
 
 def population_ab(samples, data):
@@ -216,22 +262,25 @@ def population_ab(samples, data):
 _SAMPLERS = {}
 
 
-def _sampler(effects, settings, n):
-    """One compiled NUTS per (effect set, settings, size): databases of the same size reuse it."""
+def _sampler(effects, settings, n, mixture=False):
+    """One compiled NUTS per (effect set, settings, size, mixture): databases of the same size reuse it."""
     from numpyro.infer import MCMC, NUTS
 
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population)
+           settings.population, mixture)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
-        # centre) and a non-sideswipe test's mu/mu0 (a moment vs less tangential impulse): one dense
-        # mass-matrix block for them mixes where a diagonal one gave R-hat 1.02.
+        # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
+        # for them mixes. With phi and the non-sideswipe u alone in it, a contact moment's fit on
+        # off-model databases failed the gate in 7 of 10 (R-hat of lam 1.015-1.036, also with
+        # warmup 1000); with e and the sideswipe mu/mu0 added it passed (issue 11). k and d stay out:
+        # most records fix them, and the block's cost grows with its size.
         sites = tuple(f"{x.name}.{p.name}" for x in effects for p in x.params)
         if settings.population not in POPULATIONS:
             raise InputError(f"population: expected one of {POPULATIONS}, got {settings.population!r}")
-        kernel = NUTS(functools.partial(model, effects=effects, population=settings.population),
+        kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
                       target_accept_prob=settings.target_accept,
-                      dense_mass=[sites + ("phi_z", "mu_ns_u")] if sites else False)
+                      dense_mass=[sites + ("phi_z", "mu_ns_u", "e", "mu_frac")] if sites else False)
         _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws,
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
                               jit_model_args=True)
@@ -274,9 +323,16 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
     numpyro.enable_x64()
     enable_compilation_cache()
     n = data["obs"].shape[0]
-    mcmc = _sampler(effects, settings, n)
+    mixture = bool(np.any(data["open_group"]))
+    mcmc = _sampler(effects, settings, n, mixture)
     run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
+    if mixture:  # each draw's group of an open-group test, from its conditional posterior
+        from scipy.special import expit
+
+        log_odds = samples.pop("group_log_odds")
+        rng = np.random.default_rng(settings.seed)
+        samples["sideswipe_z"] = rng.random(log_odds.shape) < expit(log_odds)
     diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
     return criticise(data, effects, samples, diverging)
 
@@ -330,7 +386,8 @@ def criticise(data, effects, samples, diverging=0):
     rep = pred + sigma[None] * rng.standard_normal(pred.shape)
     interval = np.stack([np.quantile(rep, 0.05, axis=0), np.quantile(rep, 0.95, axis=0)], -1)
     ppc_p[~mask] = np.nan
-    sites = [k for k in samples if k not in ("phi_z", "d_z")]
+    # phi_z, d_z: prior-only where phi or d is fixed; sideswipe_z: a group drawn from the (diagnosed) continuous sites
+    sites = [k for k in samples if k not in ("phi_z", "d_z", "sideswipe_z")]
     summ = summary({k: samples[k] for k in sites}, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
@@ -440,7 +497,8 @@ def _prior_precision(data, samples):
     d_sd = np.maximum(data["d_sd"], 1e-4)
     e_ab, mu_ab, b = population_ab(samples, data)
     ns_var = near_one_moments(b)[1]
-    mu_prec = np.where(data["sideswipe"], 1 / beta_var(mu_ab), 1 / ns_var)
+    sideswipe = np.mean(sideswipe_used({k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}, data), 0) > 0.5
+    mu_prec = np.where(sideswipe, 1 / beta_var(mu_ab), 1 / ns_var)
     return np.stack([1 / beta_var(e_ab), mu_prec, 1 / phi_sd**2, 1 / k_sd**2,
                      1 / d_sd**2], -1)
 
@@ -802,6 +860,8 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
         "tests": meta["arrays"]["test_id"], "skipped_tests": meta["arrays"]["skipped"], "base": verdict(base, meta),
         "base_diagnostics": diagnostics_problems(base), "final_model": [x.name for x in current.effects],
         "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current),
+        "p_sideswipe": {"base": p_sideswipe(base, data, meta["arrays"]["test_id"]),
+                        "final": p_sideswipe(current, data, meta["arrays"]["test_id"])},
         "steps": steps, "history": history, "identifiability": ident,
         "conclusion": conclude(first_ranking, steps, ident, settings.alpha, candidates) if candidates else None,
         "_fits": {"base": base, "final": current}, "_meta": meta, "_data": data,

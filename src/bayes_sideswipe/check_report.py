@@ -92,6 +92,10 @@ def format_check(report):
         shown = b["tests"][:12]
         lines.append("  tests: " + "; ".join(f"{t['test_id']} ({', '.join(t['channels'])})" for t in shown)
                      + (f"; ... {len(b['tests']) - 12} more" if len(b["tests"]) > 12 else ""))
+    open_p = (report.get("p_sideswipe") or {}).get("final") or {}
+    if open_p:  # records without a group: the mixture's posterior (check.prepare)
+        lines.append("  no group given; P(sideswipe) in the final model: "
+                     + ", ".join(f"{t} {p:.2f}" for t, p in open_p.items()))
     ident = report["identifiability"]
     if ident:
         lines.append("\nCandidate effects (score test at the effect's null, per-test parameters profiled out)")
@@ -291,6 +295,8 @@ def add_cli_arguments(p):
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
                    help="per-test mu/mu0: group populations learned from the tests, centred on the group priors "
                         "(learned, default; docs/criticism.md, issue 11) or the group priors themselves (fixed)")
+    p.add_argument("--e-prior", choices=("weak", "group"), default="weak",
+                   help="per-test e: Uniform(0, 1) (weak, default; issue 11) or the group prior's Beta (group)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)
@@ -313,7 +319,7 @@ def run_cli(args):
         records, source = load_barrier_tests(), "shipped IIHS barrier tests (Appendix 2, Part 1)"
     given = {k: getattr(args, k) for k in ("chains", "warmup", "draws", "max_effects") if getattr(args, k) is not None}
     settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), population=args.population,
-                        **given)
+                        e_prior=args.e_prior, **given)
     report = run_check(records, candidates, settings, source=source, progress=not args.no_progress,
                        log=lambda m: print(m, file=sys.stderr))
     print(format_check(report))

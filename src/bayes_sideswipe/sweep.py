@@ -28,7 +28,7 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "nuisance", "population", "flagged", "first", "kept", "named", "cover90", "any_kept",
+COLUMNS = ("effect", "size", "seed", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named", "cover90", "any_kept",
            "rmse_before", "rmse_after", "diagnostics_ok", "reason", "seconds")
 
 
@@ -47,6 +47,7 @@ class Job:
     warmup: int = 500
     draws: int = 750
     population: str = "learned"  # check.Settings.population
+    e_prior: str = "weak"  # check.Settings.e_prior
 
 
 def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
@@ -79,14 +80,15 @@ def sweep_task(job):
         records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
                                             seed=100 + job.seed, nuisance=job.nuisance)
         settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
-                              warmup=job.warmup, draws=job.draws, population=job.population)
+                              warmup=job.warmup, draws=job.draws, population=job.population,
+                              e_prior=job.e_prior)
         rep = C.run_check(records, candidates, settings)
         step = rep["steps"][0]
         kept = bool(step["accepted"] and step["effect"] == job.effect)
         cover = kept and all(lo <= truth_params[k.split(".")[1]] <= hi
                              for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
         return {"effect": job.effect, "size": job.size, "seed": job.seed, "nuisance": job.nuisance,
-                "population": job.population,
+                "population": job.population, "e_prior": job.e_prior,
                 "flagged": bool(rep["base"]["fails"]), "first": step["ranking"][0]["effect"] == job.effect,
                 "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
@@ -120,7 +122,7 @@ def summary_table(rows):
              f"{'any kept':>9}{'RMSE before->after':>22}{'diag ok':>8}{'s/run':>7}"]
     for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
         sel = [r for r in rows if (r["effect"], r["size"]) == key]
-        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[5:] if c != "reason"}
+        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[COLUMNS.index("flagged"):] if c != "reason"}
         cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
         lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
                      f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
@@ -149,6 +151,8 @@ def add_cli_arguments(p):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
                    help="check's per-test mu/mu0: populations learned from the tests (default) or the group priors")
+    p.add_argument("--e-prior", choices=("weak", "group"), default="weak",
+                   help="check's per-test e: Uniform(0, 1) (default) or the group prior's Beta")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
@@ -163,7 +167,7 @@ def run_cli(args):
     job_list = jobs(args.effects.split(","), [float(s) for s in args.sizes.split(",")], args.seeds,
                     first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, level=args.level,
                     nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                    population=args.population)
+                    population=args.population, e_prior=args.e_prior)
     t0 = time.perf_counter()
     done = []
 
