@@ -48,16 +48,23 @@ def test_learned_populations_move_toward_the_database():
 
 
 def test_check_command_end_to_end(tmp_path, capsys):
+    """The command, its outputs and its exit status. A short run (2 x (300 + 300)): this test is about the
+    command; finding, naming and sizing at full length are test_check.py's. Too short for the ESS gate, so
+    the command must say so and exit 1, and exit 0 with --allow-unreliable."""
     from bayes_sideswipe.cli import main
 
     csv = tmp_path / "hidden.csv"
     assert main(["synthetic", "--out", str(csv), "--hidden", "marker_offset:dx=0.35,dy=0.25", "--seed", "7"]) == 0
     out = tmp_path / "out"
-    code = main(["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset", "--out", str(out),
-                 "--max-effects", "1", "--no-progress", "--history", str(tmp_path / "h.json")])
-    text = capsys.readouterr().out
-    assert code == 0, text
-    assert "CONCLUSION: marker_offset" in text
+    args = ["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset", "--out", str(out),
+            "--max-effects", "1", "--no-progress", "--chains", "2", "--warmup", "300", "--draws", "300"]
+    code = main(args + ["--history", str(tmp_path / "h.json")])
+    captured = capsys.readouterr()
+    assert code == 1, captured.out
+    assert "SAMPLER DIAGNOSTICS FAIL: the numbers below are not trustworthy" in captured.out
+    assert "exit status 1: sampler diagnostics failed" in captured.err
+    assert "CONCLUSION: marker_offset" in captured.out
     assert {p.name for p in out.iterdir()} >= {"check.json", "tests_base.csv", "tests_final.csv", "calibration.png",
                                                "residuals_vs_covariates.png", "residuals_by_channel.png",
                                                "error_history.png"}
+    assert main(args + ["--allow-unreliable"]) == 0

@@ -180,7 +180,7 @@ def test_a_second_kept_effect_that_is_not_the_runner_up_is_listed():
 
 def test_a_record_without_group_is_a_mixture_not_taken_as_a_sideswipe():
     """Issue 11: the group decides the mu/mu0 law, so a record without one gets both (a per-test mixture;
-    tests/test_check_groups.py fits it); with the group's e prior it is an error that names the file and tests."""
+    tests/test_check_records.py fits it); with the group's e prior it is an error that names the file and tests."""
     from bayes_sideswipe import synthetic
     from bayes_sideswipe.errors import InputError
 

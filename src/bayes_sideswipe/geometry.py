@@ -58,6 +58,11 @@ def impact_centre_distance(phi, overall_width, overlap_length, a_p):
                 f"phi = {np.degrees(p)} deg is outside the crush-line bounds of Eqs. A3/A4: "
                 f"expected {np.degrees(lo)} < phi < {np.degrees(hi)} deg"
             )
+    return crush_line_distance(phi, overall_width, overlap_length, a_p)
+
+
+def crush_line_distance(phi, overall_width, overlap_length, a_p):
+    """Eq. A2 without the bounds check of :func:`impact_centre_distance` (for a sampler's phi, traced or not)."""
     return a_p * overall_width / (2 * (a_p * jnp.sin(phi) + overlap_length * jnp.cos(phi)))
 
 

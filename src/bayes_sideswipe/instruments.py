@@ -30,8 +30,8 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from . import pim
-from .errors import RecordError
+from . import geometry, pim
+from .errors import InputError, RecordError
 
 CHANNELS = ("video_vx", "video_vy", "video_omega", "gyro_omega", "impulse_x", "impulse_y",
             "phi_measured", "accel_dvx", "accel_dvy")
@@ -64,11 +64,13 @@ def predict(test, e, mu_frac, phi, k, effects=(), effect_params=()):
     """Every channel of one barrier test (dict of scalars); pure, vmap/grad-able.
 
     ``test`` holds one test's arrays (:func:`records_to_arrays`, unbatched); the
-    yaw inertia is the record's when known, else ``k**2 * mass``.
+    yaw inertia is the record's when known, else ``k**2 * mass``; ``d`` is
+    the record's, or on the crush line at ``phi`` (Eq. A2) when the record
+    gives the crush geometry instead (``d_from_geometry``).
     """
     inertia = jnp.where(test["has_inertia"], test["inertia"], k**2 * test["mass"])
     body = pim.Body(test["mass"], inertia, jnp.stack([test["v0"], test["vy0"]]), test["omega0"], 0.0,
-                    test["d"], phi)
+                    crush_line_d(test, phi), phi)
     physical = [(x, p) for x, p in zip(effects, effect_params) if x.stage != "measurement"]
     result = pim.impact(body, pim.Barrier(), pim.Collision(e, test["gamma"], mu_frac=mu_frac),
                         effects=tuple(x for x, _ in physical), effect_params=tuple(p for _, p in physical))
@@ -94,6 +96,41 @@ def predict_vector(test, e, mu_frac, phi, k, effects=(), effect_params=()):
     return jnp.stack([ch[c] for c in CHANNELS])
 
 
+def crush_line_d(test, phi):
+    """The test's d: Eq. A2 at ``phi`` where ``test["d_from_geometry"]``, else ``test["d"]`` (also for a
+    hand-built test dict without the geometry keys)."""
+    if "d_from_geometry" not in test:
+        return test["d"]
+    geo = test["d_from_geometry"]
+    safe = jnp.where(geo, phi, jnp.pi / 4)  # no inf (nor its NaN gradient) in the branch not taken
+    on_line = geometry.crush_line_distance(safe, test["overall_width"], test["overlap_length"], test["a_p"])
+    return jnp.where(geo, on_line, test["d"])
+
+
+def _crush_geometry(rows, source):
+    """d (Eq. A2 at the record's phi) and Gamma (Eq. A5) where a record gives the crush geometry but not them.
+
+    Returns ``(d, gamma, d_from_geometry, (O_W, O_L, A_p))``; the geometry is
+    a harmless placeholder where absent (never used there).
+    """
+    ow = _col(rows, "overall_width")
+    ol = _col(rows, "overlap_length")
+    ol = np.where(np.isfinite(ol), ol, _col(rows, "overlap") * ow)
+    ap = geometry.windshield_distance(_col(rows, "windshield_base"), _col(rows, "windshield_top"))
+    has = np.isfinite(ow) & np.isfinite(ol) & np.isfinite(ap)
+    d, gamma, phi = _col(rows, "d"), _col(rows, "gamma"), _col(rows, "phi")
+    from_geo = has & ~np.isfinite(d)
+    gamma = np.where(has & ~np.isfinite(gamma), np.asarray(geometry.crush_angle(np.where(has, ol, 1.0),
+                                                                                 np.where(has, ap, 1.0))), gamma)
+    for i in np.flatnonzero(from_geo & np.isfinite(phi)):
+        try:
+            d[i] = float(geometry.impact_centre_distance(phi[i], ow[i], ol[i], ap[i]))
+        except InputError as err:
+            raise RecordError(f"{source}: test {rows['test_id'][i]}: d from the crush geometry (Eq. A2): {err}") from None
+    placeholder = (np.where(has, ow, 1.0), np.where(has, ol, 0.5), np.where(has, ap, 1.0))
+    return d, gamma, from_geo, placeholder
+
+
 def _col(df, name, default=np.nan):
     return np.asarray(df[name], dtype=float) if name in df else np.full(len(df), default)
 
@@ -110,11 +147,14 @@ def records_to_arrays(df, *, source="<tests>"):
     if len(rows) == 0:
         raise RecordError(f"{source}: no barrier tests (configuration 'barrier'); the check models barrier tests")
     n = len(rows)
-    for col in ("d", "phi", "gamma"):
-        bad = [str(t) for t, v in zip(rows["test_id"], _col(rows, col)) if not np.isfinite(v)]
+    d, gamma, d_from_geometry, (ow, ol, ap) = _crush_geometry(rows, source)
+    for col, values in (("d", d), ("phi", _col(rows, "phi")), ("gamma", gamma)):
+        bad = [str(t) for t, v in zip(rows["test_id"], values) if not np.isfinite(v)]
         if bad:
+            also = ("" if col == "phi" else "; or give the crush geometry (overall_width, overlap or overlap_length, "
+                    "windshield_base, windshield_top), from which Eq. A2 and A5 give it")
             raise RecordError(f"{source}: column {col!r} is required by the check (impact centre and crush "
-                              f"surface; Eq. A2, A5 give nominal values) but missing for {bad}")
+                              f"surface) but missing for {bad}{also}")
     mass = _col(rows, "mass")
     inertia = _col(rows, "yaw_inertia")
     has_mass = np.isfinite(mass)
@@ -144,7 +184,8 @@ def records_to_arrays(df, *, source="<tests>"):
         "mass": np.where(has_mass, mass, 1.0),
         "inertia": np.where(np.isfinite(inertia) & has_mass, inertia, 1.0),
         "has_inertia": np.isfinite(inertia) & has_mass,
-        "d": _col(rows, "d"), "sigma_d": _col(rows, "sigma_d"), "phi": _col(rows, "phi"), "gamma": _col(rows, "gamma"),
+        "d": d, "sigma_d": _col(rows, "sigma_d"), "phi": _col(rows, "phi"), "gamma": gamma,
+        "d_from_geometry": d_from_geometry, "overall_width": ow, "overlap_length": ol, "a_p": ap,
         "phi_measured": mask[:, CHANNELS.index("phi_measured")] > 0,
         "accel_x": np.nan_to_num(_col(rows, "accel_x")), "accel_y": np.nan_to_num(_col(rows, "accel_y")),
         "obs": obs, "sigma": sigma, "mask": mask,
@@ -165,7 +206,8 @@ def records_to_arrays(df, *, source="<tests>"):
     return out
 
 
-NUMERIC = ("v0", "vy0", "omega0", "mass", "inertia", "has_inertia", "d", "gamma", "accel_x", "accel_y")
+NUMERIC = ("v0", "vy0", "omega0", "mass", "inertia", "has_inertia", "d", "gamma", "accel_x", "accel_y",
+           "d_from_geometry", "overall_width", "overlap_length", "a_p")
 
 
 def physics_arrays(arrays):
