@@ -28,8 +28,9 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named", "cover90", "any_kept",
-           "rmse_before", "rmse_after", "diagnostics_ok", "reason", "seconds")
+COLUMNS = ("effect", "size", "seed", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named", "cover90",
+           "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "seconds")
+SCORED = COLUMNS[COLUMNS.index("flagged"):]  # the numeric columns the summary averages (and "reason")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,7 +123,7 @@ def summary_table(rows):
              f"{'any kept':>9}{'RMSE before->after':>22}{'diag ok':>8}{'s/run':>7}"]
     for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
         sel = [r for r in rows if (r["effect"], r["size"]) == key]
-        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in COLUMNS[COLUMNS.index("flagged"):] if c != "reason"}
+        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in SCORED if c != "reason"}
         cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
         lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
                      f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
