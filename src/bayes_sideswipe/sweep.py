@@ -13,7 +13,8 @@ whether the base and confirming fits passed their sampler diagnostics. Size 0 (e
 Tasks run on :mod:`bayes_sideswipe.batch`'s executors (serial, or dask with
 ``--workers``/``--scheduler``); a task's numbers depend only on its job (the
 database seed is ``100 + seed``), so a sweep gives the same rows serially and
-on a cluster. ``bench/hidden_effect_sweep.py`` is this command.
+on a cluster (the RMSEs once differed in the 14th digit between the two on a loaded
+machine; ``tests/test_batch.py``). ``bench/hidden_effect_sweep.py`` is this command.
 """
 
 import csv
