@@ -497,7 +497,9 @@ def _prior_precision(data, samples):
     d_sd = np.maximum(data["d_sd"], 1e-4)
     e_ab, mu_ab, b = population_ab(samples, data)
     ns_var = near_one_moments(b)[1]
-    sideswipe = np.mean(sideswipe_used({k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}, data), 0) > 0.5
+    z = samples.get("sideswipe_z")  # only the drawn groups are needed, flattened over chains
+    flat = {} if z is None else {"sideswipe_z": z.reshape((-1,) + z.shape[2:])}
+    sideswipe = np.mean(sideswipe_used(flat, data), 0) > 0.5
     mu_prec = np.where(sideswipe, 1 / beta_var(mu_ab), 1 / ns_var)
     return np.stack([1 / beta_var(e_ab), mu_prec, 1 / phi_sd**2, 1 / k_sd**2,
                      1 / d_sd**2], -1)

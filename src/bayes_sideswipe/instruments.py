@@ -120,14 +120,13 @@ def _crush_geometry(rows, source):
     has = np.isfinite(ow) & np.isfinite(ol) & np.isfinite(ap)
     d, gamma, phi = _col(rows, "d"), _col(rows, "gamma"), _col(rows, "phi")
     from_geo = has & ~np.isfinite(d)
-    gamma = np.where(has & ~np.isfinite(gamma), np.asarray(geometry.crush_angle(np.where(has, ol, 1.0),
-                                                                                 np.where(has, ap, 1.0))), gamma)
+    placeholder = (np.where(has, ow, 1.0), np.where(has, ol, 0.5), np.where(has, ap, 1.0))
+    gamma = np.where(has & ~np.isfinite(gamma), np.asarray(geometry.crush_angle(*placeholder[1:])), gamma)
     for i in np.flatnonzero(from_geo & np.isfinite(phi)):
         try:
             d[i] = float(geometry.impact_centre_distance(phi[i], ow[i], ol[i], ap[i]))
         except InputError as err:
             raise RecordError(f"{source}: test {rows['test_id'][i]}: d from the crush geometry (Eq. A2): {err}") from None
-    placeholder = (np.where(has, ow, 1.0), np.where(has, ol, 0.5), np.where(has, ap, 1.0))
     return d, gamma, from_geo, placeholder
 
 
