@@ -50,7 +50,7 @@ def test_learned_populations_move_toward_the_database():
 def test_check_command_end_to_end(tmp_path, capsys):
     """The command, its outputs and its exit status. A short run (2 x (300 + 300)): this test is about the
     command; finding, naming and sizing at full length are test_check.py's. Too short for the ESS gate, so
-    the command must say so and exit 1, and exit 0 with --allow-unreliable."""
+    the command must say so and exit 1; with --allow-unreliable it says so and exits 0 (a tiny run)."""
     from bayes_sideswipe.cli import main
 
     csv = tmp_path / "hidden.csv"
@@ -67,4 +67,11 @@ def test_check_command_end_to_end(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} >= {"check.json", "tests_base.csv", "tests_final.csv", "calibration.png",
                                                "residuals_vs_covariates.png", "residuals_by_channel.png",
                                                "error_history.png"}
-    assert main(args + ["--allow-unreliable"]) == 0
+    # --allow-unreliable: still loud, exit 0. A tiny run on a small database: the path, not the numbers.
+    small = tmp_path / "small.csv"
+    assert main(["synthetic", "--out", str(small), "--n", "8", "--seed", "7"]) == 0
+    capsys.readouterr()
+    tiny = ["check", "--tests", str(small), "--effects", "tire_impulse", "--out", str(tmp_path / "out2"),
+            "--max-effects", "1", "--no-progress", "--chains", "1", "--warmup", "50", "--draws", "50"]
+    assert main(tiny + ["--allow-unreliable"]) == 0
+    assert "SAMPLER DIAGNOSTICS FAIL" in capsys.readouterr().out

@@ -395,7 +395,9 @@ def test_rows_enter_by_measurements_or_fitted_values(tmp_path):
 
 
 def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
-    """At a draw from the prior (evaluated eagerly: initialize_model would compile the whole model twice, ~1 min)."""
+    """At a draw from the prior: the draw traced eagerly, the log density jitted (all eager: 88 s in one suite run;
+    initialize_model would compile the whole model twice, about 1 min)."""
+    import jax
     import numpyro
     from numpyro import handlers
     from numpyro.infer.util import log_density
@@ -407,7 +409,7 @@ def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
         trace = handlers.trace(handlers.seed(H.model, 0)).get_trace(data, **kwargs)
         params = {k: v["value"] for k, v in trace.items() if v["type"] == "sample" and not v["is_observed"]}
         assert {k: params[k].shape for k in shapes} == shapes
-        lp, _ = log_density(H.model, (data,), kwargs, params)
+        lp = jax.jit(lambda p, kw=kwargs: log_density(H.model, (data,), kw, p)[0])(params)
         assert np.isfinite(float(lp))
 
 

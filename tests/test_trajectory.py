@@ -183,8 +183,9 @@ def test_predict_runs_the_trajectory_from_pim_separation():
 def test_simulation_based_calibration_rest_position_case_reduced():
     """Reduced SBC of a rest-position case (the full one: python bench/sbc.py --case tests/data/barrier_rest.yaml).
 
-    One compiled sampler and one compiled Laplace start for all 10 simulations (about 160 s on 2 cores;
-    511 s when the start was compiled per simulation)."""
+    One compiled sampler and one compiled Laplace start for all 10 simulations; one chain each (the ranks
+    need draws, not R-hat; two chains took 249 s in a loaded suite run, 511 s when the start was compiled
+    per simulation)."""
     import dataclasses
 
     from bayes_sideswipe.calibration import simulate_and_reconstruct
@@ -192,7 +193,7 @@ def test_simulation_based_calibration_rest_position_case_reduced():
 
     case = load_case(CASE)
     n = 10
-    cal = simulate_and_reconstruct(case, n, seed=5, sampler=dataclasses.replace(case.sampler, warmup=150, draws=150))
+    cal = simulate_and_reconstruct(case, n, seed=5, sampler=dataclasses.replace(case.sampler, chains=1, warmup=150, draws=150))
     cov = cal.coverage()
     # Binomial(10, p): each bound is crossed with probability < 0.2 % by a calibrated sampler.
     assert 1 <= cov[0.5] * n <= 9, cov

@@ -797,7 +797,10 @@ def laplace_start(mcmc, data, seed):
     rng = np.random.default_rng(seed)
     draws = best.x + LAPLACE_SPREAD * rng.multivariate_normal(np.zeros(len(w)), cov, size=chains)
     # ravel_pytree flattens a dict in sorted key order, as numpyro orders the sites of a dense block.
-    return jax.vmap(unravel)(jnp.asarray(draws)), jnp.asarray(cov)
+    init = jax.vmap(unravel)(jnp.asarray(draws))
+    if chains == 1:  # numpyro takes one chain's start without the chain axis
+        init = jax.tree.map(lambda x: x[0], init)
+    return init, jnp.asarray(cov)
 
 
 def _laplace_functions(mcmc, data):
