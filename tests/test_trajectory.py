@@ -193,7 +193,8 @@ def test_simulation_based_calibration_rest_position_case_reduced():
 
     case = load_case(CASE)
     n = 10
-    cal = simulate_and_reconstruct(case, n, seed=5, sampler=dataclasses.replace(case.sampler, chains=1, warmup=150, draws=150))
+    one_chain = dataclasses.replace(case.sampler, chains=1, warmup=150, draws=150)
+    cal = simulate_and_reconstruct(case, n, seed=5, sampler=one_chain)
     cov = cal.coverage()
     # Binomial(10, p): each bound is crossed with probability < 0.2 % by a calibrated sampler.
     assert 1 <= cov[0.5] * n <= 9, cov
