@@ -3,7 +3,7 @@
     python bench/bench_check.py [--effect tire_impulse] [--seed 100] [--nuisance model]
 
 One 40-test synthetic database with a hidden effect (tests/check_databases.py's
-seed and sizes); the base fit and the confirming fit with the hidden effect, with
+seed; the sweep's moderate sizes); the base fit and the confirming fit with the hidden effect, with
 ``check.Settings``' sampler (4 chains, 500 + 750) run as warm-up then sampling.
 Prints, per fit: wall time of each phase (compiling included, persistent cache as
 it is) and the leapfrog steps of each phase, per chain. The leapfrog steps are
@@ -15,11 +15,21 @@ import time
 
 import numpy as np
 
-SIZES = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1}, "marker_offset": {"dx": 0.35, "dy": 0.25}}
+
+def warmup_then_sample(mcmc, data, key, init=None):
+    """(warm-up s, sampling s, warm-up steps per chain, sampling steps per chain) of ``mcmc`` on ``data``."""
+    t0 = time.perf_counter()
+    mcmc.warmup(key, data, init_params=init, extra_fields=("num_steps",), collect_warmup=True)
+    warm = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
+    t1 = time.perf_counter()
+    mcmc.run(mcmc.post_warmup_state.rng_key, data, extra_fields=("num_steps",))
+    sample = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1, warm, sample
 
 
 def phases(data, effects, settings):
-    """(warm-up s, sampling s, warm-up steps per chain, sampling steps per chain) of one check fit."""
+    """:func:`warmup_then_sample` of one check fit, with check's own sampler."""
     import jax
 
     from bayes_sideswipe import check as C
@@ -28,15 +38,7 @@ def phases(data, effects, settings):
     enable_compilation_cache()
     mcmc = C._sampler(effects, settings, data["obs"].shape[0], False)
     mcmc.progress_bar = False
-    key = jax.random.PRNGKey(settings.seed)
-    t0 = time.perf_counter()
-    mcmc.warmup(key, data, extra_fields=("num_steps",), collect_warmup=True)
-    warm = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
-    t1 = time.perf_counter()
-    mcmc.run(mcmc.post_warmup_state.rng_key, data, extra_fields=("num_steps",))
-    sample = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
-    t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, warm, sample
+    return warmup_then_sample(mcmc, data, jax.random.PRNGKey(settings.seed))
 
 
 def main():
@@ -46,14 +48,15 @@ def main():
     from bayes_sideswipe import check as C
     from bayes_sideswipe import effects as E
     from bayes_sideswipe import synthetic
+    from bayes_sideswipe.sweep import BUILT_IN, MODERATE
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--effect", choices=sorted(SIZES), default="tire_impulse")
+    ap.add_argument("--effect", choices=BUILT_IN, default="tire_impulse")
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--nuisance", choices=synthetic.NUISANCES, default="model")
     args = ap.parse_args()
     (effect,) = E.load_effects([args.effect])
-    records, truth = synthetic.generate(40, effects=(effect,), effect_params=(SIZES[args.effect],), seed=args.seed,
+    records, truth = synthetic.generate(40, effects=(effect,), effect_params=(MODERATE[args.effect],), seed=args.seed,
                                         nuisance=args.nuisance)
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"])
     data, _ = C.prepare(records, settings)

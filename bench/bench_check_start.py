@@ -16,18 +16,16 @@ import functools
 import time
 
 import numpy as np
+from bench_check import warmup_then_sample  # bench/ is on the path when run as a script
 
 
 def run(mcmc, data, key, init=None):
     """(warm-up steps, sampling steps, min bulk ESS) of one chain."""
     from numpyro.diagnostics import effective_sample_size
 
-    mcmc.warmup(key, data, init_params=init, extra_fields=("num_steps",), collect_warmup=True)
-    warm = int(np.sum(mcmc.get_extra_fields()["num_steps"]))
-    mcmc.run(mcmc.post_warmup_state.rng_key, data, extra_fields=("num_steps",))
-    sample = int(np.sum(mcmc.get_extra_fields()["num_steps"]))
+    _, _, warm, sample = warmup_then_sample(mcmc, data, key, init)
     ess = min(float(np.min(effective_sample_size(np.asarray(v)))) for v in mcmc.get_samples(group_by_chain=True).values())
-    return warm, sample, ess
+    return int(warm.sum()), int(sample.sum()), ess
 
 
 def block_hessian_start(mcmc, data, n):
@@ -36,19 +34,11 @@ def block_hessian_start(mcmc, data, n):
     import jax.numpy as jnp
     from jax.flatten_util import ravel_pytree
     from numpyro.infer.util import potential_energy
-    from scipy.optimize import minimize
 
     from bayes_sideswipe import inference
 
-    dim, unravel, value_and_grad, _ = inference._laplace_functions(mcmc, data)
-    x0 = np.asarray(jax.random.uniform(jax.random.PRNGKey(7), (dim,), minval=-inference.INIT_RADIUS,
-                                       maxval=inference.INIT_RADIUS))
-
-    def fun(x):
-        v, g = value_and_grad(jnp.asarray(x), data)
-        return float(v), np.nan_to_num(np.asarray(g, dtype=float))
-
-    z = unravel(jnp.asarray(minimize(fun, x0, jac=True, method="L-BFGS-B").x))
+    unravel = inference._laplace_functions(mcmc, data)[1]
+    z = unravel(jnp.asarray(inference.laplace_mode(mcmc, data, seed=0, starts=1).x))  # one start, not eight
     grad = jax.grad(lambda zz: potential_energy(mcmc.sampler.model, (data,), {}, zz))
     hvp = jax.jit(lambda zz, v: jax.jvp(grad, (zz,), (v,))[1])
     sites = [k for k, v in z.items() if np.shape(v) == (n,)]

@@ -775,20 +775,9 @@ def laplace_start(mcmc, data, seed):
     :data:`LAPLACE_SPREAD` times, so that R-hat still sees a chain that finds
     another mode.
     """
-    from scipy.optimize import minimize
-
     chains = mcmc.num_chains
-    dim, unravel, value_and_grad, hessian = _laplace_functions(mcmc, data)
-    keys = jax.random.split(jax.random.PRNGKey(seed + 7919), LAPLACE_STARTS)
-    # Uniform in (-r, r) of the unconstrained space, as the sampler's own init_to_uniform.
-    starts = [np.asarray(jax.random.uniform(key, (dim,), minval=-INIT_RADIUS, maxval=INIT_RADIUS)) for key in keys]
-
-    def fun(x):
-        v, g = value_and_grad(jnp.asarray(x), data)
-        return float(v), np.nan_to_num(np.asarray(g, dtype=float))
-
-    best = min((minimize(fun, x0, jac=True, method="L-BFGS-B") for x0 in starts),
-               key=lambda r: r.fun if np.isfinite(r.fun) else np.inf)
+    _, unravel, _, hessian = _laplace_functions(mcmc, data)
+    best = laplace_mode(mcmc, data, seed)
     hess = np.asarray(hessian(jnp.asarray(best.x), data))
     w, v = np.linalg.eigh(0.5 * (hess + hess.T))
     # A flat or saddle direction gets the sd of the uniform starts' whole span (2 INIT_RADIUS), not infinity.
@@ -801,6 +790,23 @@ def laplace_start(mcmc, data, seed):
     if chains == 1:  # numpyro takes one chain's start without the chain axis
         init = jax.tree.map(lambda x: x[0], init)
     return init, jnp.asarray(cov)
+
+
+def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
+    """The best L-BFGS minimum of the potential (unconstrained, flat: ``scipy``'s result) from ``starts``
+    uniform starts in (-INIT_RADIUS, INIT_RADIUS), as the sampler's own init_to_uniform."""
+    from scipy.optimize import minimize
+
+    dim, _, value_and_grad, _ = _laplace_functions(mcmc, data)
+    keys = jax.random.split(jax.random.PRNGKey(seed + 7919), starts)
+
+    def fun(x):
+        v, g = value_and_grad(jnp.asarray(x), data)
+        return float(v), np.nan_to_num(np.asarray(g, dtype=float))
+
+    x0s = [np.asarray(jax.random.uniform(key, (dim,), minval=-INIT_RADIUS, maxval=INIT_RADIUS)) for key in keys]
+    return min((minimize(fun, x0, jac=True, method="L-BFGS-B") for x0 in x0s),
+               key=lambda r: r.fun if np.isfinite(r.fun) else np.inf)
 
 
 def _laplace_functions(mcmc, data):
