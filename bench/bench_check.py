@@ -1,13 +1,14 @@
-"""Where a ``check`` fit spends its time: warm-up against sampling, in leapfrog steps and seconds.
+"""Where a ``check`` fit spends its time: the Laplace start, the sampler, and the leapfrog steps of sampling.
 
     python bench/bench_check.py [--effect tire_impulse] [--seed 100] [--nuisance model]
 
 One 40-test synthetic database with a hidden effect (tests/check_databases.py's
-seed; the sweep's moderate sizes); the base fit and the confirming fit with the hidden effect, with
-``check.Settings``' sampler (4 chains, 500 + 750) run as warm-up then sampling.
-Prints, per fit: wall time of each phase (compiling included, persistent cache as
-it is) and the leapfrog steps of each phase, per chain. The leapfrog steps are
-the machine-independent measure: each costs about the same in both phases.
+seed; the sweep's moderate sizes); the base fit and the confirming fit with the
+hidden effect, run as ``check`` runs them (``check.run_nuts``: Laplace start,
+for the confirming fit a pilot warm-up, then 4 chains x (500 + 750)). Prints,
+per fit: wall time of the start and of the rest (compiling included, persistent
+cache as it is), the leapfrog steps per chain of sampling (machine-independent:
+each costs about the same), the smallest bulk ESS and the largest R-hat.
 """
 
 import argparse
@@ -16,29 +17,27 @@ import time
 import numpy as np
 
 
-def warmup_then_sample(mcmc, data, key, init=None):
-    """(warm-up s, sampling s, warm-up steps per chain, sampling steps per chain) of ``mcmc`` on ``data``."""
-    t0 = time.perf_counter()
-    mcmc.warmup(key, data, init_params=init, extra_fields=("num_steps",), collect_warmup=True)
-    warm = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
-    t1 = time.perf_counter()
-    mcmc.run(mcmc.post_warmup_state.rng_key, data, extra_fields=("num_steps",))
-    sample = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
-    t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, warm, sample
-
-
-def phases(data, effects, settings):
-    """:func:`warmup_then_sample` of one check fit, with check's own sampler."""
-    import jax
+def one_fit(data, effects, settings):
+    """(start s, rest s, sampling steps per chain, min bulk ESS, max R-hat) of one check fit."""
+    from numpyro.diagnostics import effective_sample_size, split_gelman_rubin
 
     from bayes_sideswipe import check as C
-    from bayes_sideswipe.inference import enable_compilation_cache
+    from bayes_sideswipe import inference
 
-    enable_compilation_cache()
-    mcmc = C._sampler(effects, settings, data["obs"].shape[0], False)
+    inference.enable_compilation_cache()
+    n = data["obs"].shape[0]
+    mcmc = C._sampler(effects, settings, n, False)
     mcmc.progress_bar = False
-    return warmup_then_sample(mcmc, data, jax.random.PRNGKey(settings.seed))
+    t0 = time.perf_counter()
+    inference.laplace_start_items(mcmc, data, settings.seed, n, C._dense_blocks(effects))  # timed alone (run_nuts repeats it)
+    t1 = time.perf_counter()
+    C.run_nuts(mcmc, data, effects, settings, extra_fields=("num_steps",))
+    t2 = time.perf_counter()
+    steps = np.asarray(mcmc.get_extra_fields(group_by_chain=True)["num_steps"]).sum(1)
+    draws = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
+    ess = min(float(np.min(effective_sample_size(v))) for v in draws.values())
+    rhat = max(float(np.max(split_gelman_rubin(v))) for v in draws.values())
+    return t1 - t0, t2 - t1 - (t1 - t0), steps, ess, rhat
 
 
 def main():
@@ -63,10 +62,9 @@ def main():
     print(f"{args.effect}, seed {args.seed}, nuisance {args.nuisance}; {settings.chains} chains x "
           f"({settings.warmup} warm-up + {settings.draws} draws)")
     for label, effects in (("base", ()), (f"base + {args.effect}", (effect,))):
-        tw, ts, warm, sample = phases(data, effects, settings)
-        share = warm.sum() / (warm.sum() + sample.sum())
-        print(f"{label:28s} warm-up {tw:6.1f} s, sampling {ts:6.1f} s; leapfrog steps per chain: warm-up "
-              f"{warm.tolist()}, sampling {sample.tolist()} ({100 * share:.0f} % in warm-up)")
+        t_start, t_rest, steps, ess, rhat = one_fit(data, effects, settings)
+        print(f"{label:28s} start {t_start:5.1f} s, pilot + warm-up + sampling {t_rest:6.1f} s; sampling leapfrog "
+              f"steps per chain {steps.tolist()}; min bulk ESS {ess:.0f}, max R-hat {rhat:.3f}")
 
 
 if __name__ == "__main__":

@@ -275,16 +275,25 @@ def _sampler(effects, settings, n, mixture=False):
         # off-model databases failed the gate in 7 of 10 (R-hat of lam 1.015-1.036, also with
         # warmup 1000); with e and the sideswipe mu/mu0 added it passed (issue 11). k and d stay out:
         # most records fix them, and the block's cost grows with its size.
-        sites = tuple(f"{x.name}.{p.name}" for x in effects for p in x.params)
         if settings.population not in POPULATIONS:
             raise InputError(f"population: expected one of {POPULATIONS}, got {settings.population!r}")
+        # A confirming fit keeps its start's Laplace mass matrix (fit): numpyro's warm-up re-estimated the
+        # 161-dimensional block from windows of 25-100 draws, rank-deficient, and spent 280 000 leapfrog steps
+        # per chain at a step size near 0.007; with the Laplace mass, 9 500 (bench/bench_check.py, issue 12).
+        # The base fit, diagonal, still adapts its mass.
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
-                      target_accept_prob=settings.target_accept,
-                      dense_mass=[sites + ("phi_z", "mu_ns_u", "e", "mu_frac")] if sites else False)
+                      target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
+                      adapt_mass_matrix=not effects)
         _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws,
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
                               jit_model_args=True)
     return _SAMPLERS[key]
+
+
+def _dense_blocks(effects):
+    """The sampler's dense mass-matrix blocks (numpyro's ``dense_mass`` list): see :func:`_sampler`."""
+    sites = tuple(f"{x.name}.{p.name}" for x in effects for p in x.params)
+    return [sites + ("phi_z", "mu_ns_u", "e", "mu_frac")] if sites else []
 
 
 @dataclass
@@ -315,17 +324,16 @@ class Fit:
 
 def fit(data, effects=(), settings=Settings(), *, progress=False):
     """NUTS on the test-level model, then posterior predictive, PSIS-LOO and LOO-PIT."""
-    import jax
     import numpyro
 
-    from .inference import enable_compilation_cache, run_mcmc
+    from .inference import enable_compilation_cache
 
     numpyro.enable_x64()
     enable_compilation_cache()
     n = data["obs"].shape[0]
     mixture = bool(np.any(data["open_group"]))
     mcmc = _sampler(effects, settings, n, mixture)
-    run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
+    run_nuts(mcmc, data, effects, settings, progress)
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     if mixture:  # each draw's group of an open-group test, from its conditional posterior
         from scipy.special import expit
@@ -335,6 +343,64 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
         samples["sideswipe_z"] = rng.random(log_odds.shape) < expit(log_odds)
     diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
     return criticise(data, effects, samples, diverging)
+
+
+PILOT_SHRINK = 100.0  # pseudo-draws of the Laplace covariance in a confirming fit's mass-matrix estimate
+
+
+def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diverging",)):
+    """Run a check fit's NUTS (:func:`_sampler`) from the Laplace approximation (issue 12).
+
+    The chains start apart around the mode, with the Laplace covariance as the
+    initial inverse mass (inference.laplace_start_items). From numpyro's own
+    start (unit mass) a base fit spent 80 % of its leapfrog steps in warm-up, a
+    confirming fit 87 % (bench/bench_check.py). A confirming fit does not adapt
+    its dense block (see _sampler): a pilot warm-up with the Laplace mass gives
+    draws whose covariance (second half, shrunk toward the Laplace one) is the
+    mass of the real run. The Laplace mass alone left a contact moment's fit at
+    R-hat 1.025, bulk ESS 116 (tests/check_databases.py's seed 100).
+    """
+    import jax
+
+    from .inference import laplace_start_items, run_mcmc
+
+    init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects))
+    # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
+    mcmc.sampler._inverse_mass_matrix = mass
+    key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
+    if effects:
+        run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init, collect_warmup=True)
+        mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
+        init = mcmc.post_warmup_state.z
+        mcmc.post_warmup_state = None  # warm up again: the step size for the new mass
+    run_mcmc(mcmc, key, data, init_params=init, show_progress=progress, extra_fields=extra_fields)
+
+
+def _unconstrained(mcmc, data):
+    """The last run's draws (site -> (chains, draws, ...)) in the sampler's unconstrained space.
+
+    Each site's own bijection, as numpyro's: collecting ``z.<site>`` does not work for the effects' dotted names.
+    """
+    import jax.numpy as jnp
+    from numpyro import handlers
+    from numpyro.distributions.transforms import biject_to
+
+    trace = handlers.trace(handlers.seed(mcmc.sampler.model, 0)).get_trace(data)
+    return {k: np.asarray(biject_to(trace[k]["fn"].support).inv(jnp.asarray(v)))
+            for k, v in mcmc.get_samples(group_by_chain=True).items() if trace[k]["type"] == "sample"}
+
+
+def _pilot_mass(z, laplace):
+    """Inverse mass per block of ``laplace`` from the pilot's unconstrained draws ``z`` (site -> (chains, draws, ...)),
+    their second half pooled over chains and shrunk toward the Laplace block."""
+    out = {}
+    for block, lap in laplace.items():
+        x = np.concatenate([np.asarray(z[k])[:, np.shape(z[k])[1] // 2:].reshape(-1, int(np.prod(np.shape(z[k])[2:])))
+                            for k in block], axis=1)
+        m, lap = len(x), np.asarray(lap)
+        est = np.cov(x, rowvar=False) if lap.ndim == 2 else x.var(0, ddof=1)
+        out[block] = (m * est + PILOT_SHRINK * lap) / (m + PILOT_SHRINK)
+    return out
 
 
 @functools.lru_cache(maxsize=32)

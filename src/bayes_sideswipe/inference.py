@@ -717,8 +717,8 @@ def build_mcmc(case, components, *, progress=True):
     return mcmc
 
 
-def run_mcmc(mcmc, *args, show_progress=True, **kwargs):
-    """``mcmc.run(*args, **kwargs)``, with numpyro's progress bar shown or hidden.
+def run_mcmc(mcmc, *args, show_progress=True, phase="run", **kwargs):
+    """``mcmc.run(*args, **kwargs)`` (``phase="warmup"``: ``mcmc.warmup``), with numpyro's progress bar shown or hidden.
 
     The bar is hidden by sending stderr (where tqdm writes) to /dev/null, so
     the progress-bar code path, and hence the draws, stay the same either way.
@@ -732,7 +732,7 @@ def run_mcmc(mcmc, *args, show_progress=True, **kwargs):
               "the persistent cache shortens later runs) ...", file=sys.stderr, flush=True)
     with open(os.devnull, "w") as sink, (contextlib.nullcontext() if show_progress
                                          else contextlib.redirect_stderr(sink)):
-        mcmc.run(*args, **kwargs)
+        getattr(mcmc, phase)(*args, **kwargs)
     mcmc.compiled = True
 
 
@@ -775,16 +775,20 @@ def laplace_start(mcmc, data, seed):
     :data:`LAPLACE_SPREAD` times, so that R-hat still sees a chain that finds
     another mode.
     """
-    chains = mcmc.num_chains
-    _, unravel, _, hessian = _laplace_functions(mcmc, data)
+    _, unravel, _, hessian, _ = _laplace_functions(mcmc, data)
     best = laplace_mode(mcmc, data, seed)
     hess = np.asarray(hessian(jnp.asarray(best.x), data))
+    return _gaussian_starts(best.x, hess, unravel, mcmc.num_chains, seed)
+
+
+def _gaussian_starts(mode, hess, unravel, chains, seed):
+    """``(init, cov)``: ``chains`` starts from the Laplace Gaussian at ``mode`` widened LAPLACE_SPREAD times."""
     w, v = np.linalg.eigh(0.5 * (hess + hess.T))
     # A flat or saddle direction gets the sd of the uniform starts' whole span (2 INIT_RADIUS), not infinity.
     w = np.maximum(w, 1.0 / (2 * INIT_RADIUS) ** 2)
     cov = (v / w) @ v.T
     rng = np.random.default_rng(seed)
-    draws = best.x + LAPLACE_SPREAD * rng.multivariate_normal(np.zeros(len(w)), cov, size=chains)
+    draws = mode + LAPLACE_SPREAD * rng.multivariate_normal(np.zeros(len(w)), cov, size=chains)
     # ravel_pytree flattens a dict in sorted key order, as numpyro orders the sites of a dense block.
     init = jax.vmap(unravel)(jnp.asarray(draws))
     if chains == 1:  # numpyro takes one chain's start without the chain axis
@@ -792,12 +796,53 @@ def laplace_start(mcmc, data, seed):
     return init, jnp.asarray(cov)
 
 
+def laplace_start_items(mcmc, data, seed, n, dense=()):
+    """:func:`laplace_start` for ``n`` items that interact only through shared sites (``check``'s tests, issue 12).
+
+    A site of shape ``(n,)`` is per item; every other site is shared. The
+    Hessian is assembled from one Hessian-vector product per per-item site
+    (probing it in all items at once: the items' blocks do not overlap) and
+    one per shared scalar, instead of a ``dim``-square forward-over-forward
+    Hessian (149 s for a 40-test check, against 3.4 s). One L-BFGS start, not
+    :data:`LAPLACE_STARTS`: the chains still start apart (widened draws).
+    Returns ``(init, inverse_mass)``, the latter a dict numpyro reads at a
+    run's init: for each block of ``dense`` (site tuples, as ``dense_mass``)
+    that block of the Laplace covariance, for the other sites its diagonal.
+    """
+    dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
+    best = laplace_mode(mcmc, data, seed, starts=1)
+    index = {k: np.asarray(v).astype(int).ravel() for k, v in unravel(jnp.arange(dim, dtype=float)).items()}
+    items = [k for k in sorted(index) if np.shape(unravel(jnp.asarray(best.x))[k]) == (n,)]
+    shared = np.setdiff1d(np.arange(dim), np.concatenate([index[k] for k in items]) if items else [])
+    probes = np.zeros((len(items) + len(shared), dim))
+    for r, k in enumerate(items):
+        probes[r, index[k]] = 1.0
+    probes[len(items) + np.arange(len(shared)), shared] = 1.0
+    hv = np.asarray(hvps(jnp.asarray(best.x), jnp.asarray(probes), data))
+    hess = np.zeros((dim, dim))
+    for r, k in enumerate(items):  # item i's row of site q against site k: the probe's entry at (q, i)
+        for q in items:
+            hess[index[q], index[k]] = hv[r, index[q]]
+    hess[:, shared] = hv[len(items):].T  # a shared probe's product is that column exactly
+    hess[shared, :] = hv[len(items):]
+    init, cov = _gaussian_starts(best.x, hess, unravel, mcmc.num_chains, seed)
+    cov = np.asarray(cov)
+    inverse_mass = {}
+    for block in dense:
+        ix = np.concatenate([index[k] for k in block])  # numpyro ravels a dense block in its own site order
+        inverse_mass[tuple(block)] = jnp.asarray(cov[np.ix_(ix, ix)])
+    rest = tuple(sorted(set(index) - {k for block in dense for k in block}))
+    if rest:
+        inverse_mass[rest] = jnp.asarray(np.diag(cov)[np.concatenate([index[k] for k in rest])])
+    return init, inverse_mass
+
+
 def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
     """The best L-BFGS minimum of the potential (unconstrained, flat: ``scipy``'s result) from ``starts``
     uniform starts in (-INIT_RADIUS, INIT_RADIUS), as the sampler's own init_to_uniform."""
     from scipy.optimize import minimize
 
-    dim, _, value_and_grad, _ = _laplace_functions(mcmc, data)
+    dim, _, value_and_grad, _, _ = _laplace_functions(mcmc, data)
     keys = jax.random.split(jax.random.PRNGKey(seed + 7919), starts)
 
     def fun(x):
@@ -810,7 +855,9 @@ def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
 
 
 def _laplace_functions(mcmc, data):
-    """``(dim, unravel, value_and_grad, hessian)`` of the potential in ``(x, data)``, kept on the sampler.
+    """``(dim, unravel, value_and_grad, hessian, hvps)`` of the potential in ``(x, data)``, kept on the sampler.
+
+    ``hvps(x, probes, data)``: the Hessian times each row of ``probes``.
 
     The data are an argument, not constants, so every case of the sampler's shape reuses one
     compilation (an SBC of a rest-position case compiled the optimiser's gradient and Hessian
@@ -830,8 +877,12 @@ def _laplace_functions(mcmc, data):
         def potential(x, d):
             return potential_energy(model, (d,), {}, unravel(x))
 
+        def hvps(x, probes, d):
+            grad = jax.grad(potential)
+            return jax.vmap(lambda v: jax.jvp(lambda y: grad(y, d), (x,), (v,))[1])(probes)
+
         fns = (flat.shape[0], unravel, jax.jit(jax.value_and_grad(potential)),
-               jax.jit(jax.jacfwd(jax.jacfwd(potential))))
+               jax.jit(jax.jacfwd(jax.jacfwd(potential))), jax.jit(hvps))
         mcmc.laplace_functions = fns
     return fns
 
