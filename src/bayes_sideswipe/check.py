@@ -379,15 +379,15 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
 def _unconstrained(mcmc, data):
     """The last run's draws (site -> (chains, draws, ...)) in the sampler's unconstrained space.
 
-    Each site's own bijection, as numpyro's: collecting ``z.<site>`` does not work for the effects' dotted names.
+    Each site's own bijection, as numpyro's (collecting ``z.<site>`` fails on the effects' dotted names).
     """
     import jax.numpy as jnp
-    from numpyro import handlers
-    from numpyro.distributions.transforms import biject_to
 
-    trace = handlers.trace(handlers.seed(mcmc.sampler.model, 0)).get_trace(data)
-    return {k: np.asarray(biject_to(trace[k]["fn"].support).inv(jnp.asarray(v)))
-            for k, v in mcmc.get_samples(group_by_chain=True).items() if trace[k]["type"] == "sample"}
+    from .inference import site_transforms
+
+    transforms = site_transforms(mcmc.sampler.model, data)
+    return {k: np.asarray(transforms[k].inv(jnp.asarray(v)))
+            for k, v in mcmc.get_samples(group_by_chain=True).items() if k in transforms}
 
 
 def _pilot_mass(z, laplace):

@@ -809,23 +809,9 @@ def laplace_start_items(mcmc, data, seed, n, dense=()):
     run's init: for each block of ``dense`` (site tuples, as ``dense_mass``)
     that block of the Laplace covariance, for the other sites its diagonal.
     """
-    dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
     best = laplace_mode(mcmc, data, seed, starts=1)
-    index = {k: np.asarray(v).astype(int).ravel() for k, v in unravel(jnp.arange(dim, dtype=float)).items()}
-    items = [k for k in sorted(index) if np.shape(unravel(jnp.asarray(best.x))[k]) == (n,)]
-    shared = np.setdiff1d(np.arange(dim), np.concatenate([index[k] for k in items]) if items else [])
-    probes = np.zeros((len(items) + len(shared), dim))
-    for r, k in enumerate(items):
-        probes[r, index[k]] = 1.0
-    probes[len(items) + np.arange(len(shared)), shared] = 1.0
-    hv = np.asarray(hvps(jnp.asarray(best.x), jnp.asarray(probes), data))
-    hess = np.zeros((dim, dim))
-    for r, k in enumerate(items):  # item i's row of site q against site k: the probe's entry at (q, i)
-        for q in items:
-            hess[index[q], index[k]] = hv[r, index[q]]
-    hess[:, shared] = hv[len(items):].T  # a shared probe's product is that column exactly
-    hess[shared, :] = hv[len(items):]
-    init, cov = _gaussian_starts(best.x, hess, unravel, mcmc.num_chains, seed)
+    hess, index = item_hessian(mcmc, data, best.x, n)
+    init, cov = _gaussian_starts(best.x, hess, _laplace_functions(mcmc, data)[1], mcmc.num_chains, seed)
     cov = np.asarray(cov)
     inverse_mass = {}
     for block in dense:
@@ -835,6 +821,29 @@ def laplace_start_items(mcmc, data, seed, n, dense=()):
     if rest:
         inverse_mass[rest] = jnp.asarray(np.diag(cov)[np.concatenate([index[k] for k in rest])])
     return init, inverse_mass
+
+
+def item_hessian(mcmc, data, x, n):
+    """``(hessian, index)`` of the potential at flat ``x`` for ``n`` items that interact only through shared sites.
+
+    See :func:`laplace_start_items`; ``index``: site -> its positions in ``x`` (numpyro's sorted ravel order).
+    """
+    dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
+    index = {k: np.asarray(v).astype(int).ravel() for k, v in unravel(jnp.arange(dim, dtype=float)).items()}
+    items = [k for k in sorted(index) if np.shape(unravel(jnp.asarray(x))[k]) == (n,)]
+    shared = np.setdiff1d(np.arange(dim), np.concatenate([index[k] for k in items]) if items else [])
+    probes = np.zeros((len(items) + len(shared), dim))
+    for r, k in enumerate(items):
+        probes[r, index[k]] = 1.0
+    probes[len(items) + np.arange(len(shared)), shared] = 1.0
+    hv = np.asarray(hvps(jnp.asarray(x), jnp.asarray(probes), data))
+    hess = np.zeros((dim, dim))
+    for r, k in enumerate(items):  # item i's row of site q against site k: the probe's entry at (q, i)
+        for q in items:
+            hess[index[q], index[k]] = hv[r, index[q]]
+    hess[:, shared] = hv[len(items):].T  # a shared probe's product is that column exactly
+    hess[shared, :] = hv[len(items):]
+    return hess, index
 
 
 def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
@@ -854,6 +863,30 @@ def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
                key=lambda r: r.fun if np.isfinite(r.fun) else np.inf)
 
 
+def _latent_sites(model, data):
+    from numpyro import handlers
+
+    trace = handlers.trace(handlers.seed(model, 0)).get_trace(data)
+    return {k: s for k, s in trace.items() if s["type"] == "sample" and not s["is_observed"]}
+
+
+def site_transforms(model, data):
+    """``{site: bijection to its support}`` of the latent sample sites of ``model(data)``: the maps numpyro's
+    samplers use between the unconstrained and the constrained space."""
+    from numpyro.distributions.transforms import biject_to
+
+    return {k: biject_to(s["fn"].support) for k, s in _latent_sites(model, data).items()}
+
+
+def _unconstrained_layout(model, data):
+    """Shapes of the unconstrained latent sites, from an abstract trace (numpyro's initialize_model compiled its
+    init loop for this: 50-130 s on a cold cache)."""
+    from numpyro.distributions.transforms import biject_to
+
+    return jax.eval_shape(lambda d: {k: biject_to(s["fn"].support).inv(s["value"])
+                                     for k, s in _latent_sites(model, d).items()}, data)
+
+
 def _laplace_functions(mcmc, data):
     """``(dim, unravel, value_and_grad, hessian, hvps)`` of the potential in ``(x, data)``, kept on the sampler.
 
@@ -866,13 +899,10 @@ def _laplace_functions(mcmc, data):
     fns = getattr(mcmc, "laplace_functions", None)
     if fns is None:
         from jax.flatten_util import ravel_pytree
-        from numpyro.infer import init_to_uniform
-        from numpyro.infer.util import initialize_model, potential_energy
+        from numpyro.infer.util import potential_energy
 
         model = mcmc.sampler.model
-        info = initialize_model(jax.random.PRNGKey(0), model, model_args=(data,),
-                                init_strategy=init_to_uniform(radius=INIT_RADIUS), forward_mode_differentiation=True)
-        flat, unravel = ravel_pytree(info.param_info.z)
+        flat, unravel = ravel_pytree({k: jnp.zeros(v.shape, v.dtype) for k, v in _unconstrained_layout(model, data).items()})
 
         def potential(x, d):
             return potential_energy(model, (d,), {}, unravel(x))
