@@ -284,7 +284,8 @@ def _sampler(effects, settings, n, mixture=False):
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not effects)
-        _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws,
+        thin = CONFIRM_THINNING if effects else 1
+        _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws * thin, thinning=thin,
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
                               jit_model_args=True)
     return _SAMPLERS[key]
@@ -345,6 +346,8 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
     return criticise(data, effects, samples, diverging)
 
 
+PILOTS = 1
+CONFIRM_THINNING = 2
 PILOT_SHRINK = 100.0  # pseudo-draws of the Laplace covariance in a confirming fit's mass-matrix estimate
 
 
@@ -368,7 +371,7 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
     # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
     mcmc.sampler._inverse_mass_matrix = mass
     key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
-    if effects:
+    for pilot_key in jax.random.split(pilot_key, PILOTS if effects else 0):
         run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init, collect_warmup=True)
         mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
         init = mcmc.post_warmup_state.z
