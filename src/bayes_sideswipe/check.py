@@ -346,8 +346,7 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
     return criticise(data, effects, samples, diverging)
 
 
-PILOTS = 1
-CONFIRM_THINNING = 2
+CONFIRM_THINNING = 2  # a confirming fit samples twice its draws and keeps every second (see run_nuts)
 PILOT_SHRINK = 100.0  # pseudo-draws of the Laplace covariance in a confirming fit's mass-matrix estimate
 
 
@@ -361,22 +360,28 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
     its dense block (see _sampler): a pilot warm-up with the Laplace mass gives
     draws whose covariance (second half, shrunk toward the Laplace one) is the
     mass of the real run. The Laplace mass alone left a contact moment's fit at
-    R-hat 1.025, bulk ESS 116 (tests/check_databases.py's seed 100).
+    R-hat 1.025, bulk ESS 116 (tests/check_databases.py's seed 100). Its trees
+    are short (about 31 steps per draw), so it samples twice the draws and
+    thins by :data:`CONFIRM_THINNING`: without, the off-model contact moment's
+    fits passed the diagnostics in 6 of 10 databases (bulk ESS of lambda down
+    to 261), with, in 9 of 10; a second pilot did not help.
     """
     import jax
 
-    from .inference import laplace_start_items, run_mcmc
+    from .inference import laplace_start_items, one_blas_thread, run_mcmc
 
-    init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects))
-    # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
-    mcmc.sampler._inverse_mass_matrix = mass
-    key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
-    for pilot_key in jax.random.split(pilot_key, PILOTS if effects else 0):
-        run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init, collect_warmup=True)
-        mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
-        init = mcmc.post_warmup_state.z
-        mcmc.post_warmup_state = None  # warm up again: the step size for the new mass
-    run_mcmc(mcmc, key, data, init_params=init, show_progress=progress, extra_fields=extra_fields)
+    with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
+        init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects))
+        # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
+        mcmc.sampler._inverse_mass_matrix = mass
+        key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
+        if effects:
+            run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init,
+                     collect_warmup=True)
+            mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
+            init = mcmc.post_warmup_state.z
+            mcmc.post_warmup_state = None  # warm up again: the step size for the new mass
+        run_mcmc(mcmc, key, data, init_params=init, show_progress=progress, extra_fields=extra_fields)
 
 
 def _unconstrained(mcmc, data):

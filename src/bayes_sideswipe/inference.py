@@ -757,6 +757,16 @@ def run_nuts(case, components, *, progress=True, mcmc=None):
 
 
 LAPLACE_STARTS = 8
+
+
+def one_blas_thread():
+    """Context: numpy's and scipy's BLAS/LAPACK on one thread, so a start's linear algebra gives the same bits
+    in a dask worker (one thread, dask's default) as in the CLI. With more threads, an 8-test sweep's
+    RMSE moved from 1.5814 to 1.6144 (tests/test_batch.py)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
 LAPLACE_SPREAD = 2.0
 
 
@@ -776,9 +786,10 @@ def laplace_start(mcmc, data, seed):
     another mode.
     """
     _, unravel, _, hessian, _ = _laplace_functions(mcmc, data)
-    best = laplace_mode(mcmc, data, seed)
-    hess = np.asarray(hessian(jnp.asarray(best.x), data))
-    return _gaussian_starts(best.x, hess, unravel, mcmc.num_chains, seed)
+    with one_blas_thread():
+        best = laplace_mode(mcmc, data, seed)
+        hess = np.asarray(hessian(jnp.asarray(best.x), data))
+        return _gaussian_starts(best.x, hess, unravel, mcmc.num_chains, seed)
 
 
 def _gaussian_starts(mode, hess, unravel, chains, seed):
