@@ -277,10 +277,10 @@ def _sampler(effects, settings, n, mixture=False):
         # most records fix them, and the block's cost grows with its size.
         if settings.population not in POPULATIONS:
             raise InputError(f"population: expected one of {POPULATIONS}, got {settings.population!r}")
-        # A confirming fit keeps its start's Laplace mass matrix (fit): numpyro's warm-up re-estimated the
-        # 161-dimensional block from windows of 25-100 draws, rank-deficient, and spent 280 000 leapfrog steps
-        # per chain at a step size near 0.007; with the Laplace mass, 9 500 (bench/bench_check.py, issue 12).
-        # The base fit, diagonal, still adapts its mass.
+        # A confirming fit does not adapt its mass (run_nuts gives it one from a pilot run): numpyro's
+        # warm-up re-estimated the 161-dimensional block from windows of 25-100 draws, rank-deficient, and
+        # spent 280 000-350 000 leapfrog steps per chain at a step size near 0.007 (bench/bench_check.py,
+        # issue 12). The base fit, diagonal, still adapts its mass.
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not effects)

@@ -757,6 +757,7 @@ def run_nuts(case, components, *, progress=True, mcmc=None):
 
 
 LAPLACE_STARTS = 8
+LAPLACE_SPREAD = 2.0
 
 
 def one_blas_thread():
@@ -766,8 +767,6 @@ def one_blas_thread():
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=1, user_api="blas")
-
-LAPLACE_SPREAD = 2.0
 
 
 def laplace_start(mcmc, data, seed):
