@@ -281,10 +281,11 @@ def _sampler(effects, settings, n, mixture=False):
         # warm-up re-estimated the 161-dimensional block from windows of 25-100 draws, rank-deficient, and
         # spent 280 000-350 000 leapfrog steps per chain at a step size near 0.007 (bench/bench_check.py,
         # issue 12). The base fit, diagonal, still adapts its mass.
+        pilot = bool(effects) and not mixture  # see run_nuts
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
-                      adapt_mass_matrix=not effects)
-        thin = CONFIRM_THINNING if effects else 1
+                      adapt_mass_matrix=not pilot)
+        thin = CONFIRM_THINNING if pilot else 1
         _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws * thin, thinning=thin,
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
                               jit_model_args=True)
@@ -364,12 +365,19 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
     are short (about 31 steps per draw), so it samples twice the draws and
     thins by :data:`CONFIRM_THINNING`: without, the off-model contact moment's
     fits passed the diagnostics in 6 of 10 databases (bulk ESS of lambda down
-    to 261), with, in 9 of 10; a second pilot did not help.
+    to 261), with, in 9 of 10; a second pilot did not help. A database with
+    open-group tests (the group mixture) keeps numpyro's start and adaptation:
+    its per-test groups make the posterior multimodal, and from one mode's
+    Laplace start a short run's chains disagreed (R-hat of u 1.17,
+    tests/test_check_records.py).
     """
     import jax
 
     from .inference import laplace_start_items, one_blas_thread, run_mcmc
 
+    if np.any(data["open_group"]):  # numpyro's own start and adaptation: see the docstring
+        run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=extra_fields)
+        return
     with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
         init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects))
         # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database

@@ -875,8 +875,11 @@ def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
 
 def _latent_sites(model, data):
     from numpyro import handlers
+    from numpyro.infer import init_to_uniform
 
-    trace = handlers.trace(handlers.seed(model, 0)).get_trace(data)
+    # values as numpyro's sampler init draws them (an ImproperUniform site cannot be sampled)
+    trace = handlers.trace(handlers.substitute(handlers.seed(model, 0), substitute_fn=init_to_uniform(radius=INIT_RADIUS))
+                           ).get_trace(data)
     return {k: s for k, s in trace.items() if s["type"] == "sample" and not s["is_observed"]}
 
 
