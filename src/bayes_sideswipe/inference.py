@@ -839,8 +839,9 @@ def item_hessian(mcmc, data, x, n):
     See :func:`laplace_start_items`; ``index``: site -> its positions in ``x`` (numpyro's sorted ravel order).
     """
     dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
-    index = {k: np.asarray(v).astype(int).ravel() for k, v in unravel(jnp.arange(dim, dtype=float)).items()}
-    items = [k for k in sorted(index) if np.shape(unravel(jnp.asarray(x))[k]) == (n,)]
+    positions = unravel(jnp.arange(dim, dtype=float))  # each site's positions in x, in the site's shape
+    index = {k: np.asarray(v).astype(int).ravel() for k, v in positions.items()}
+    items = [k for k in sorted(index) if np.shape(positions[k]) == (n,)]
     shared = np.setdiff1d(np.arange(dim), np.concatenate([index[k] for k in items]) if items else [])
     probes = np.zeros((len(items) + len(shared), dim))
     for r, k in enumerate(items):
