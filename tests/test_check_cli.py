@@ -50,15 +50,15 @@ def test_learned_populations_move_toward_the_database():
 def test_check_command_end_to_end(tmp_path, capsys):
     """The command, its outputs and its exit status. A short run (2 x (300 + 300)): this test is about the
     command; finding, naming and sizing at full length are test_check.py's. Too short for the ESS gate, so
-    the command must say so and exit 1; with --allow-unreliable it says so and exits 0 (a tiny run)."""
+    the command must say so and exit 1; with --allow-unreliable the same run says so and exits 0."""
     from bayes_sideswipe.cli import main
 
     csv = tmp_path / "hidden.csv"
     assert main(["synthetic", "--out", str(csv), "--hidden", "marker_offset:dx=0.35,dy=0.25", "--seed", "7"]) == 0
     out = tmp_path / "out"
-    args = ["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset", "--out", str(out),
+    args = ["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset",
             "--max-effects", "1", "--no-progress", "--chains", "2", "--warmup", "300", "--draws", "300"]
-    code = main(args + ["--history", str(tmp_path / "h.json")])
+    code = main(args + ["--out", str(out), "--history", str(tmp_path / "h.json")])
     captured = capsys.readouterr()
     assert code == 1, captured.out
     assert "SAMPLER DIAGNOSTICS FAIL: the numbers below are not trustworthy" in captured.out
@@ -67,11 +67,11 @@ def test_check_command_end_to_end(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} >= {"check.json", "tests_base.csv", "tests_final.csv", "calibration.png",
                                                "residuals_vs_covariates.png", "residuals_by_channel.png",
                                                "error_history.png"}
-    # --allow-unreliable: still loud, exit 0. A tiny run on a small database: the path, not the numbers.
-    small = tmp_path / "small.csv"
-    assert main(["synthetic", "--out", str(small), "--n", "8", "--seed", "7"]) == 0
-    capsys.readouterr()
-    tiny = ["check", "--tests", str(small), "--effects", "tire_impulse", "--out", str(tmp_path / "out2"),
-            "--max-effects", "1", "--no-progress", "--chains", "1", "--warmup", "50", "--draws", "50"]
-    assert main(tiny + ["--allow-unreliable"]) == 0
-    assert "SAMPLER DIAGNOSTICS FAIL" in capsys.readouterr().out
+    # --allow-unreliable: the same run (its samplers already compiled in this process), still loud, exit 0,
+    # and the same numbers (same file, same seed).
+    again = tmp_path / "again"
+    assert main(args + ["--out", str(again), "--allow-unreliable"]) == 0
+    captured = capsys.readouterr()
+    assert "SAMPLER DIAGNOSTICS FAIL" in captured.out and "CONCLUSION: marker_offset" in captured.out
+    for name in ("tests_base.csv", "tests_final.csv"):
+        assert (again / name).read_bytes() == (out / name).read_bytes(), name

@@ -395,8 +395,8 @@ def test_rows_enter_by_measurements_or_fitted_values(tmp_path):
 
 
 def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
-    """At a draw from the prior: the draw traced eagerly, the log density jitted (all eager: 88 s in one suite run;
-    initialize_model would compile the whole model twice, about 1 min)."""
+    """At a draw from the prior, the draw and the log density each jitted (one compile each; traced eagerly,
+    the draw dispatched the model op by op); initialize_model would compile the whole model twice, about 1 min."""
     import jax
     import numpyro
     from numpyro import handlers
@@ -406,8 +406,11 @@ def test_model_log_density_with_fitted_rows_is_finite(tmp_path):
     rows, fitted, _, n_groups = H.prepare_tests(added=_records(tmp_path, synthetic_rows(2, 3) + FITTED_ROWS))
     data = H.model_data(rows, fitted, n_groups=n_groups)
     for kwargs, shapes in (({}, {"e_zf": (11,), "e_zg": (4,)}), ({"e_population": "beta"}, {"e_fitted": (11,)})):
-        trace = handlers.trace(handlers.seed(H.model, 0)).get_trace(data, **kwargs)
-        params = {k: v["value"] for k, v in trace.items() if v["type"] == "sample" and not v["is_observed"]}
+        def draw(key, kw=kwargs):
+            trace = handlers.trace(handlers.seed(H.model, key)).get_trace(data, **kw)
+            return {k: v["value"] for k, v in trace.items() if v["type"] == "sample" and not v["is_observed"]}
+
+        params = jax.jit(draw)(jax.random.PRNGKey(0))
         assert {k: params[k].shape for k in shapes} == shapes
         lp = jax.jit(lambda p, kw=kwargs: log_density(H.model, (data,), kw, p)[0])(params)
         assert np.isfinite(float(lp))

@@ -281,7 +281,7 @@ def _sampler(effects, settings, n, mixture=False):
         # warm-up re-estimated the 161-dimensional block from windows of 25-100 draws, rank-deficient, and
         # spent 280 000-350 000 leapfrog steps per chain at a step size near 0.007 (bench/bench_check.py,
         # issue 12). The base fit, diagonal, still adapts its mass.
-        pilot = bool(effects) and not mixture  # see run_nuts
+        pilot = _uses_pilot(effects, mixture)
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not pilot)
@@ -290,6 +290,11 @@ def _sampler(effects, settings, n, mixture=False):
                               num_chains=settings.chains, chain_method="sequential", progress_bar=True,
                               jit_model_args=True)
     return _SAMPLERS[key]
+
+
+def _uses_pilot(effects, mixture):
+    """Whether a fit takes its fixed mass from a pilot run (a confirming fit, no open-group tests; see run_nuts)."""
+    return bool(effects) and not mixture
 
 
 def _dense_blocks(effects):
@@ -375,7 +380,8 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
 
     from .inference import laplace_start_items, one_blas_thread, run_mcmc
 
-    if np.any(data["open_group"]):  # numpyro's own start and adaptation: see the docstring
+    mixture = bool(np.any(data["open_group"]))
+    if mixture:  # numpyro's own start and adaptation: see the docstring
         run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=extra_fields)
         return
     with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
@@ -383,7 +389,7 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
         # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
         mcmc.sampler._inverse_mass_matrix = mass
         key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
-        if effects:
+        if _uses_pilot(effects, mixture):  # the sampler was built without mass adaptation (_sampler)
             run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init,
                      collect_warmup=True)
             mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
