@@ -2,9 +2,9 @@
 
     python bench/bench_confirm_fit.py --seed 2 --thinning 3
 
-The database is the sweep's (``sweep --nuisance off``): 40 fully instrumented
-tests, seed 100 + ``--seed``, the effect hidden at its moderate size; the fit
-is ``check.fit`` with that effect, ``check.CONFIRM_THINNING`` set to
+The database and settings are the sweep's (``sweep.job_database`` of the job
+``sweep --nuisance off --sizes 1`` runs for that seed); the fit is
+``check.fit`` with the hidden effect, ``check.CONFIRM_THINNING`` set to
 ``--thinning``. Prints the time, the gate's problems, the size and every
 site's max R-hat and min bulk ESS.
 """
@@ -14,7 +14,7 @@ import time
 
 from bayes_sideswipe import check as C
 from bayes_sideswipe import effects as E
-from bayes_sideswipe import sweep, synthetic
+from bayes_sideswipe import sweep
 
 
 def main():
@@ -25,9 +25,8 @@ def main():
     a = p.parse_args()
     C.CONFIRM_THINNING = a.thinning
     effect = E.load_effects([a.effect])[0]
-    records, truth = synthetic.generate(40, effects=(effect,), effect_params=(sweep.MODERATE[a.effect],),
-                                        level="full", seed=100 + a.seed, nuisance="off")
-    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1)
+    job = sweep.Job(a.effect, 1.0, a.seed, user="", nuisance="off")
+    records, _, settings = sweep.job_database(job, {a.effect: effect})
     data, _ = C.prepare(records, settings)
     t = time.perf_counter()
     fit = C.fit(data, (effect,), settings)

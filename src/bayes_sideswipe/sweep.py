@@ -64,11 +64,27 @@ def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
             for name in effects for size in sizes for seed in range(first_seed, first_seed + seeds)]
 
 
+def job_database(job, by_name):
+    """The job's synthetic database, its hidden effect's true parameters and the check's settings.
+
+    ``by_name``: effect name -> effect object (the hidden one must be among them unless the job is a control).
+    """
+    from . import check as C
+    from . import synthetic
+
+    truth_params = {k: v * job.size for k, v in MODERATE[job.effect].items()}
+    hidden = ((by_name[job.effect],), (truth_params,)) if job.effect != "none" and job.size else ((), ())
+    records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
+                                        seed=100 + job.seed, nuisance=job.nuisance)
+    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
+                          warmup=job.warmup, draws=job.draws, population=job.population, e_prior=job.e_prior)
+    return records, truth_params, settings
+
+
 def sweep_task(job):
     """Generate the job's database, check it, score the check against the truth (a row dict)."""
     from . import check as C
     from . import effects as E
-    from . import synthetic
     from .batch import _TASK_LOCK, _task_setup
 
     _task_setup()
@@ -76,14 +92,7 @@ def sweep_task(job):
         t0 = time.perf_counter()
         # Once per process: check's compiled samplers are keyed by the effect objects.
         candidates = E.load_effects_once(BUILT_IN + (job.user,))
-        by = {c.name: c for c in candidates}
-        truth_params = {k: v * job.size for k, v in MODERATE[job.effect].items()}
-        hidden = ((by[job.effect],), (truth_params,)) if job.effect != "none" and job.size else ((), ())
-        records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
-                                            seed=100 + job.seed, nuisance=job.nuisance)
-        settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
-                              warmup=job.warmup, draws=job.draws, population=job.population,
-                              e_prior=job.e_prior)
+        records, truth_params, settings = job_database(job, {c.name: c for c in candidates})
         rep = C.run_check(records, candidates, settings)
         step = rep["steps"][0]
         kept = bool(step["accepted"] and step["effect"] == job.effect)
