@@ -352,7 +352,7 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
     return criticise(data, effects, samples, diverging)
 
 
-CONFIRM_THINNING = 2  # a confirming fit samples twice its draws and keeps every second (see run_nuts)
+CONFIRM_THINNING = 3  # a confirming fit samples three times its draws and keeps every third (see run_nuts)
 PILOT_SHRINK = 100.0  # pseudo-draws of the Laplace covariance in a confirming fit's mass-matrix estimate
 
 
@@ -367,10 +367,11 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
     draws whose covariance (second half, shrunk toward the Laplace one) is the
     mass of the real run. The Laplace mass alone left a contact moment's fit at
     R-hat 1.025, bulk ESS 116 (tests/check_databases.py's seed 100). Its trees
-    are short (about 31 steps per draw), so it samples twice the draws and
-    thins by :data:`CONFIRM_THINNING`: without, the off-model contact moment's
-    fits passed the diagnostics in 6 of 10 databases (bulk ESS of lambda down
-    to 261), with, in 9 of 10; a second pilot did not help. A database with
+    are short (about 31 steps per draw), so it samples :data:`CONFIRM_THINNING`
+    times its draws and keeps one in :data:`CONFIRM_THINNING`: on the off-model suite's 10
+    contact-moment databases the fits passed the diagnostics in 6 without
+    thinning (bulk ESS of lambda down to 261), 7 thinned by 2 and 9 thinned by
+    3 (docs/criticism.md); a second pilot did not help. A database with
     open-group tests (the group mixture) keeps numpyro's start and adaptation:
     its per-test groups make the posterior multimodal, and from one mode's
     Laplace start a short run's chains disagreed (R-hat of u 1.17,
