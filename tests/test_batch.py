@@ -157,7 +157,7 @@ def test_sbc_on_dask_and_validate_on_an_executor(cases, cluster):
 def test_sweep_serial_and_on_dask_give_the_same_rows(cluster, tmp_path, capsys):
     """The hidden-effect sweep is a command on the same executors: one database, the same row both ways.
 
-    Every column is equal, the two RMSEs to 1e-10 relative: since the effect fit's dense mass-matrix
+    Every column is equal, the RMSEs and ELPD differences to 1e-10 relative: since the effect fit's dense mass-matrix
     block took e and mu/mu0 (issue 11), one loaded CI run gave an rmse_after that differed between
     the two in the 14th digit (every other column identical); cause not found (a dask worker runs its
     BLAS single-threaded, the test process does not; the same run passed alone, cold cache too).
@@ -167,12 +167,13 @@ def test_sweep_serial_and_on_dask_give_the_same_rows(cluster, tmp_path, capsys):
     jobs = sweep.jobs(["tire_impulse"], [1.0], 1, n_tests=8, chains=1, warmup=60, draws=60)
     serial = sweep.run_sweep(jobs, batch.SerialExecutor())
     mapped = sweep.run_sweep(jobs, cluster)
-    floats = ("rmse_before", "rmse_after")
+    floats = ("rmse_before", "rmse_after", "elpd_diff", "elpd_diff_se")
     strip = lambda rows: [{k: v for k, v in r.items() if k not in floats + ("seconds",)} for r in rows]  # noqa: E731
     assert strip(serial) == strip(mapped)
     for a, b in zip(serial, mapped):
         np.testing.assert_allclose([a[k] for k in floats], [b[k] for k in floats], rtol=1e-10)
     assert serial[0]["flagged"] and serial[0]["rmse_after"] < serial[0]["rmse_before"]  # a real check ran
+    assert serial[0]["tried"] == "tire_impulse" and serial[0]["elpd_diff_se"] > 0
     summary = sweep.summary_table(serial)
     assert summary.splitlines()[1].split()[:3] == ["tire_impulse", "1.00", "1"]
     with pytest.raises(Exception, match="unknown effect 'tyre'"):

@@ -30,8 +30,11 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
 COLUMNS = ("effect", "size", "seed", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named", "cover90",
-           "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "seconds")
-SCORED = COLUMNS[COLUMNS.index("flagged"):]  # the numeric columns the summary averages (and "reason")
+           "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "tried", "elpd_diff", "elpd_diff_se",
+           "seconds")
+# The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
+# difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line.
+SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +108,8 @@ def sweep_task(job):
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
                 "rmse_after": float(step["rmse_after"]),
                 "diagnostics_ok": not rep["base_diagnostics"] and not step["diagnostics"],
-                "reason": str(rep["conclusion"].get("reason", "")),
+                "reason": str(rep["conclusion"].get("reason", "")), "tried": step["effect"],
+                "elpd_diff": float(step["elpd_diff"]), "elpd_diff_se": float(step["elpd_diff_se"]),
                 "seconds": time.perf_counter() - t0}
 
 
@@ -133,7 +137,7 @@ def summary_table(rows):
              f"{'any kept':>9}{'RMSE before->after':>22}{'diag ok':>8}{'s/run':>7}"]
     for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
         sel = [r for r in rows if (r["effect"], r["size"]) == key]
-        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in SCORED if c != "reason"}
+        a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in SCORED}
         cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
         lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
                      f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
