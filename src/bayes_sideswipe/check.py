@@ -266,8 +266,9 @@ def _sampler(effects, settings, n, mixture=False):
     """One compiled NUTS per (effect set, settings, size, mixture): databases of the same size reuse it."""
     from numpyro.infer import MCMC, NUTS
 
+    # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population, mixture)
+           settings.population, mixture, CONFIRM_THINNING)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
