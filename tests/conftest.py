@@ -1,7 +1,10 @@
 """Shared fixtures (the shipped IIHS database, the model-criticism checks) and the suite's scheduling hooks."""
 
 import gc
+import json
+import os
 import sys
+import time
 
 import pytest
 
@@ -89,3 +92,32 @@ def hidden_check(check_candidates):
         return cache[key]
 
     return get
+
+
+# --- where the suite's time goes: BAYES_SIDESWIPE_COMPILE_LOG=FILE appends, per test (setup, call and
+# teardown together), its wall time and the seconds JAX spent tracing, lowering and compiling (issue 12).
+
+_COMPILE_LOG = os.environ.get("BAYES_SIDESWIPE_COMPILE_LOG")
+_JAX_SECONDS = {}
+
+
+def _record_jax_event(name, seconds, **_):
+    for key in ("backend_compile", "jaxpr_trace", "jaxpr_to_mlir"):
+        if key in name:
+            _JAX_SECONDS[key] = _JAX_SECONDS.get(key, 0.0) + seconds
+
+
+if _COMPILE_LOG:
+    from jax import monitoring
+
+    monitoring.register_event_duration_secs_listener(_record_jax_event)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _JAX_SECONDS.clear()
+        t0 = time.perf_counter()
+        yield
+        row = {"test": item.nodeid, "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
+               "wall": time.perf_counter() - t0, **_JAX_SECONDS}
+        with open(_COMPILE_LOG, "a") as fh:
+            fh.write(json.dumps(row) + "\n")
