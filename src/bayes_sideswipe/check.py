@@ -197,19 +197,38 @@ def model(data, effects=(), population="fixed", mixture=False):
     mu_ns = 1.0 - (1.0 - MU_NS_LOW) * u
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
+    total, log_odds = _loglik_fn(effects, mixture)(data, e, mu, mu_ns, phi, k, d, flat)
+    if mixture:
+        numpyro.deterministic("group_log_odds", log_odds)
+    numpyro.factor("loglik", total)
 
-    def loglik(mu_frac):  # per test
-        pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat))
-        return jnp.sum(data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"]), -1)
 
-    if not mixture:
-        numpyro.factor("loglik", jnp.sum(loglik(jnp.where(data["sideswipe"], mu, mu_ns))))
-        return
-    ll_s, ll_ns = loglik(mu), loglik(mu_ns)
-    log_odds = numpyro.deterministic("group_log_odds", data["logit_p_sideswipe"] + ll_s - ll_ns)
-    ll_open = ll_ns + jnp.logaddexp(0.0, log_odds) - jnp.logaddexp(0.0, data["logit_p_sideswipe"])
-    numpyro.factor("loglik", jnp.sum(jnp.where(data["open_group"], ll_open,
-                                               jnp.where(data["sideswipe"], ll_s, ll_ns))))
+@functools.lru_cache(maxsize=32)
+def _loglik_fn(effects, mixture):
+    """The model's log-likelihood (summed) and, with ``mixture``, each test's ``group_log_odds``; jitted.
+
+    numpyro evaluates the model eagerly to find each chain's start: one compiled call per shape there
+    replaces op-by-op dispatch through the vmapped PIM (hundreds of small compiles, 15-20 s of a cold
+    40-test fit; issue 12). Inside the compiled sampler it is a nested call.
+    An open-group test's likelihood is the mixture of its sideswipe and non-sideswipe mu/mu0 (see model).
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpyro.distributions as dist
+
+    def f(data, e, mu, mu_ns, phi, k, d, flat):
+        def loglik(mu_frac):  # per test
+            pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat))
+            return jnp.sum(data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"]), -1)
+
+        if not mixture:
+            return jnp.sum(loglik(jnp.where(data["sideswipe"], mu, mu_ns))), None
+        ll_s, ll_ns = loglik(mu), loglik(mu_ns)
+        log_odds = data["logit_p_sideswipe"] + ll_s - ll_ns
+        ll_open = ll_ns + jnp.logaddexp(0.0, log_odds) - jnp.logaddexp(0.0, data["logit_p_sideswipe"])
+        return jnp.sum(jnp.where(data["open_group"], ll_open, jnp.where(data["sideswipe"], ll_s, ll_ns))), log_odds
+
+    return jax.jit(f)
 
 
 def _learned_population(data, mu, u):
@@ -239,10 +258,23 @@ def _learned_population(data, mu, u):
     logit_m = numpyro.sample("pop_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD))
     log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
-    m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
-    lp_s, lp_ns = dist.Beta(m * c, (1.0 - m) * c).log_prob(mu), dist.Beta(1.0, jnp.exp(log_b)).log_prob(u)
-    # an open-group test carries both laws (the mixture in model); a known one only its group's
-    return jnp.sum(jnp.where(data["open_group"], lp_s + lp_ns, jnp.where(data["sideswipe"], lp_s, lp_ns)))
+    return _population_density_fn()(data["open_group"], data["sideswipe"], logit_m, log_c, log_b, mu, u)
+
+
+@functools.lru_cache(maxsize=1)
+def _population_density_fn():
+    """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`)."""
+    import jax
+    import jax.numpy as jnp
+    import numpyro.distributions as dist
+
+    def f(open_group, sideswipe, logit_m, log_c, log_b, mu, u):
+        m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
+        lp_s, lp_ns = dist.Beta(m * c, (1.0 - m) * c).log_prob(mu), dist.Beta(1.0, jnp.exp(log_b)).log_prob(u)
+        # an open-group test carries both laws (the mixture in model); a known one only its group's
+        return jnp.sum(jnp.where(open_group, lp_s + lp_ns, jnp.where(sideswipe, lp_s, lp_ns)))
+
+    return jax.jit(f)
 
 
 def population_ab(samples, data):
