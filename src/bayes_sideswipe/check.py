@@ -174,7 +174,6 @@ def model(data, effects=(), population="fixed", mixture=False):
     laws, so the unused one is a pseudo-prior and the mixture weight is the
     likelihood ratio), and ``group_log_odds`` is kept to draw its group.
     """
-    import jax.numpy as jnp
     import numpyro
     import numpyro.distributions as dist
 
@@ -249,7 +248,6 @@ def _learned_population(data, mu, u):
     Each test keeps both mu sites; the one its group does not use is
     Uniform(0, 1) with no factor (an open-group test uses both).
     """
-    import jax
     import jax.numpy as jnp
     import numpyro
     import numpyro.distributions as dist
