@@ -185,15 +185,42 @@ def test_cli_refuses_existing_output(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_cli_fit_writes_a_valid_file(tmp_path):
+def test_cli_fit_writes_a_valid_file(tmp_path, small_fit, monkeypatch):
+    """``priors fit`` fits what its flags say and writes a loadable file.
+
+    Run with SMALL's sampler settings, the CLI's fit must be small_fit's, draw for draw; that also reuses its
+    compilations (a fit with other data or model compiled for about 90 s in CI; issue 12). The outlier and
+    robustness flags are checked where they act: the Settings the CLI builds and the tests the 3 sigma rule keeps.
+    """
+    fits, fit = [], H.fit
+
+    def recording_fit(settings=H.Settings()):
+        fits.append(fit(settings=settings))
+        return fits[-1]
+
+    monkeypatch.setattr(H, "fit", recording_fit)
     out = tmp_path / "p.yaml"
     parser = H.add_cli_arguments(argparse.ArgumentParser())
-    args = parser.parse_args(["fit", "--output", str(out), "--chains", "1", "--warmup", "100", "--draws", "100",
-                              "--outlier-rule", "3sigma", "--no-robust"])
+    args = parser.parse_args(["fit", "--output", str(out), "--chains", "2", "--warmup", "150", "--draws", "150"])
     assert H.run_cli(args) == 0
+    assert H.draws_digest(fits[0]) == H.draws_digest(small_fit)
     doc = load_priors(out)
-    assert doc["excluded_tests"] == ["CF11006"]
-    assert doc["groups"]["barrier_sideswipe"]["n"] == 24
+    assert doc["excluded_tests"] == [] and doc["groups"]["barrier_sideswipe"]["n"] == 25
+
+    class Stop(Exception):
+        pass
+
+    def settings_only(settings=H.Settings()):
+        fits.append(settings)
+        raise Stop
+
+    monkeypatch.setattr(H, "fit", settings_only)
+    args = parser.parse_args(["fit", "--output", str(tmp_path / "q.yaml"), "--outlier-rule", "3sigma", "--no-robust"])
+    with pytest.raises(Stop):
+        H.run_cli(args)
+    assert fits[-1].outlier_rule == "3sigma" and fits[-1].robust is False
+    rows, _, excluded, _ = H.prepare_tests(outlier_rule="3sigma")
+    assert excluded == ["CF11006"] and int((rows["group"] == "sideswipe").sum()) == 24
 
 
 def _assert_shipped(result, tmp_path, version, **kwargs):
