@@ -39,6 +39,11 @@ def synthetic_rows(n, seed, prefix="SYN"):
     return H.simulate_barrier_tests(n, seed, e=(TRUE_E, 8.0), mu_frac=(TRUE_MU, 30.0), prefix=prefix)
 
 
+# The shifted fixture's updates take the first 5, 20 and all 80 of these; the append test takes the first 5, then
+# the next 15, so its v4 and v5 fits have the data of the first two (one compilation each, not two; issue 12).
+SHIFTED_ROWS = synthetic_rows(80, 180)
+
+
 def write_csv(path, rows, columns=COLUMNS):
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, columns)
@@ -220,7 +225,7 @@ def test_malformed_file_writes_nothing(tmp_path, capsys, content):
 @pytest.mark.slow
 def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
     folder = fresh_priors_dir(tmp_path)
-    first = write_csv(tmp_path / "first.csv", synthetic_rows(5, 1))
+    first = write_csv(tmp_path / "first.csv", SHIFTED_ROWS[:5])
     before = digest_tree(folder)
     args = ["update", "--tests", str(first), "--priors-dir", str(folder), "--created", CREATED,
             "--chains", "1", "--warmup", "40", "--draws", "40", "--no-retry", "--discrepancy-draws", "1000"]
@@ -232,7 +237,7 @@ def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
     assert "WARNING: UNRELIABLE FIT" in capsys.readouterr().err
     v4 = P.load_priors(version=4, priors_dir=folder)
     assert v4["name"] == "iihs-hierarchical-v4" and v4["previous_version"] == 3
-    assert v4["added_tests"] == [f"SYN1-{i:03d}" for i in range(5)]
+    assert v4["added_tests"] == [f"SYN180-{i:03d}" for i in range(5)]
     assert "unreliable" in v4["diagnostics"] and v4["settings"]["draws"] == 40
     # The model discrepancy is re-estimated with the added tests (issue: validation, item 4).
     disc = v4["discrepancy"]
@@ -254,11 +259,11 @@ def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
     shipped_v3_bytes = (folder / "iihs-hierarchical-v3.yaml").read_bytes()
     v4_bytes = (folder / "iihs-hierarchical-v4.yaml").read_bytes()
 
-    again = write_csv(tmp_path / "again.csv", synthetic_rows(1, 1))  # SYN1-000 again
+    again = write_csv(tmp_path / "again.csv", SHIFTED_ROWS[:1])  # SYN180-000 again
     assert run(["update", "--tests", str(again), "--priors-dir", str(folder)]) == 2
     assert "already in the added tests" in capsys.readouterr().err
 
-    second = write_csv(tmp_path / "second.csv", synthetic_rows(15, 2))
+    second = write_csv(tmp_path / "second.csv", SHIFTED_ROWS[5:20])
     assert run(["update", "--tests", str(second), "--priors-dir", str(folder), "--created", CREATED,
                 "--chains", "1", "--warmup", "40", "--draws", "40", "--allow-unreliable",
                 "--discrepancy-draws", "0"]) == 0
@@ -272,17 +277,17 @@ def test_unreliable_refused_then_appended_twice(tmp_path, capsys):
     assert v5["discrepancy"]["groups"] == disc["groups"] and "Carried over unchanged" in v5["discrepancy"]["note"]
     assert run(["diff", "4", "5", "--priors-dir", str(folder)]) == 0
     out = capsys.readouterr().out
-    assert "barrier_sideswipe: n 30 -> 45; added: SYN2-000" in out and "database_sha256:" in out
+    assert "barrier_sideswipe: n 30 -> 45; added: SYN180-005" in out and "database_sha256:" in out
 
 
 @pytest.fixture(scope="module")
 def shifted(tmp_path_factory):
-    """Updates with 5, 20 and 80 synthetic tests, each from v3 in its own priors folder."""
+    """Updates with the first 5, 20 and all 80 of SHIFTED_ROWS, each from v3 in its own priors folder."""
     out = {}
     for n in (5, 20, 80):
         tmp = tmp_path_factory.mktemp(f"shift{n}")
         folder = fresh_priors_dir(tmp)
-        new = write_csv(tmp / "new.csv", synthetic_rows(n, 100 + n))
+        new = write_csv(tmp / "new.csv", SHIFTED_ROWS[:n])
         out[n] = U.update(new, priors_dir=folder, settings=QUICK, created=CREATED, allow_unreliable=True,
                           discrepancy_draws=0)
     return out
