@@ -13,11 +13,14 @@ import yaml
 from bayes_sideswipe import hierarchical as H
 from bayes_sideswipe import priors as P
 from bayes_sideswipe import prior_update as U
-from test_priors_update import CREATED, _seed_added_database, digest_tree, fresh_priors_dir, run, synthetic_rows, write_csv
+from test_priors_update import (CREATED, SHIFTED_ROWS, _seed_added_database, digest_tree, fresh_priors_dir, run,
+                                synthetic_rows, write_csv)
 
 
 HANDWRITTEN = Path(__file__).parent / "data" / "handwritten_barrier_tests.csv"
-# Subprocess updates use a tiny fit (1 x (40 + 40), --allow-unreliable): these tests are about the files.
+# Subprocess updates use a tiny fit (1 x (40 + 40), --allow-unreliable): these tests are about the files. Their new
+# tests are test_priors_update.py's: the first 5, then the next 15 of SHIFTED_ROWS, the data of fits there (a fresh
+# process finds those compilations in the persistent cache, about 40 s each when cold; issue 12).
 TINY_ARGS = ["--chains", "1", "--warmup", "40", "--draws", "40", "--allow-unreliable", "--created", CREATED,
              "--discrepancy-draws", "0"]
 
@@ -135,7 +138,8 @@ def test_killed_update_leaves_a_consistent_folder_and_completes(tmp_path, capsys
 
     folder = fresh_priors_dir(tmp_path)
     before = published(folder)
-    first = write_csv(tmp_path / "first.csv", synthetic_rows(2, 11, prefix="K"))
+    first = write_csv(tmp_path / "first.csv", SHIFTED_ROWS[:5])
+    ids = [r["test_id"] for r in SHIFTED_ROWS[:20]]
     args = ["--tests", str(first), "--priors-dir", str(folder), *TINY_ARGS]
 
     (folder / f"{U.STAGING_PREFIX}killed").mkdir()  # what a kill before the commit leaves: removed, ignored
@@ -151,23 +155,23 @@ def test_killed_update_leaves_a_consistent_folder_and_completes(tmp_path, capsys
     assert done.returncode == 0, done.stderr
     assert "interrupted after it was committed; finished it now: v4" in done.stderr
     v4 = P.load_priors(version=4, priors_dir=folder)
-    assert v4["added_tests"] == ["K11-000", "K11-001"]
+    assert v4["added_tests"] == ids[:5]
     assert_consistent(folder)
     assert sorted(set(published(folder)) - set(before)) == ["database/added_tests.csv", "iihs-hierarchical-v4.yaml"]
     v4_state = published(folder)
 
-    second = write_csv(tmp_path / "second.csv", synthetic_rows(2, 12, prefix="K"))
+    second = write_csv(tmp_path / "second.csv", SHIFTED_ROWS[5:20])
     args = ["--tests", str(second), "--priors-dir", str(folder), *TINY_ARGS]
     killed = cli_process(args, fault="prior")  # database written, killed at the prior-file write
     assert killed.returncode == U.FAULT_EXIT, killed.stderr
     assert "iihs-hierarchical-v5.yaml" not in published(folder)
-    assert "K12-000" in added_tests_path(folder).read_text()  # database first: its rows, no version yet
+    assert ids[5] in added_tests_path(folder).read_text()  # database first: its rows, no version yet
     assert U.provenance_problems(folder)[0] == {}  # no published version contradicts the database
     done = cli_process(args)
     assert done.returncode == 0, done.stderr
     assert "finished it now: v5" in done.stderr
     assert_consistent(folder)
-    assert P.load_priors(version=5, priors_dir=folder)["added_tests"] == ["K11-000", "K11-001", "K12-000", "K12-001"]
+    assert P.load_priors(version=5, priors_dir=folder)["added_tests"] == ids
     assert {k: v for k, v in published(folder).items() if k != "database/added_tests.csv"
             and k != "iihs-hierarchical-v5.yaml"} == {k: v for k, v in v4_state.items()
                                                       if k != "database/added_tests.csv"}
@@ -179,7 +183,7 @@ def test_two_concurrent_updates_one_wins_the_other_refuses(tmp_path, capsys):
     import time
 
     folder = fresh_priors_dir(tmp_path)
-    a = write_csv(tmp_path / "a.csv", synthetic_rows(2, 21, prefix="A"))
+    a = write_csv(tmp_path / "a.csv", SHIFTED_ROWS[:5])
     b = write_csv(tmp_path / "b.csv", synthetic_rows(2, 22, prefix="B"))
     b_bytes = b.read_bytes()
     go = tmp_path / "go"
@@ -200,7 +204,7 @@ def test_two_concurrent_updates_one_wins_the_other_refuses(tmp_path, capsys):
     out, err = winner.communicate(timeout=600)
     assert winner.returncode == 0, err
     v4 = P.load_priors(version=4, priors_dir=folder)
-    assert v4["added_tests"] == ["A21-000", "A21-001"]
+    assert v4["added_tests"] == [r["test_id"] for r in SHIFTED_ROWS[:5]]
     assert "B22-000" not in (folder / "database" / "added_tests.csv").read_text()
     assert_consistent(folder)
 
