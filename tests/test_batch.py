@@ -164,7 +164,10 @@ def test_sweep_serial_and_on_dask_give_the_same_rows(cluster, tmp_path, capsys):
     """
     from bayes_sideswipe import sweep
 
-    jobs = sweep.jobs(["tire_impulse"], [1.0], 1, n_tests=8, chains=1, warmup=60, draws=60)
+    # 40 tests (the default), not fewer: the database, candidates and shapes of test_check.py's tire-impulse check,
+    # so the score tests', start's and model's compilations are shared through the persistent cache (an 8-test
+    # database compiled them all afresh: 151 s of this test's 205 s on a loaded CI worker; issue 12).
+    jobs = sweep.jobs(["tire_impulse"], [1.0], 1, chains=1, warmup=60, draws=60)
     serial = sweep.run_sweep(jobs, batch.SerialExecutor())
     mapped = sweep.run_sweep(jobs, cluster)
     floats = ("rmse_before", "rmse_after", "elpd_diff", "elpd_diff_se")
