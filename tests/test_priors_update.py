@@ -40,7 +40,9 @@ def synthetic_rows(n, seed, prefix="SYN"):
 
 
 # The shifted fixture's updates take the first 5, 20 and all 80 of these; the append test takes the first 5, then
-# the next 15, so its v4 and v5 fits have the data of the first two (one compilation each, not two; issue 12).
+# the next 15. test_priors_safety.py's subprocess updates fit the append test's data with its sampler lengths and so
+# find its compilations in the persistent cache (issue 12); the shifted fixture's fits still compile apart: numpyro
+# compiles the warm-up schedule and the draw buffer into each sampler, and their lengths differ.
 SHIFTED_ROWS = synthetic_rows(80, 180)
 
 
