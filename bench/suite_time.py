@@ -5,7 +5,8 @@
 
 Prints each worker's busy seconds and XLA compile seconds, then per test
 module and for the slowest tests: wall time, backend compile, tracing and
-lowering (seconds; a test's setup, call and teardown together).
+lowering (seconds; a test's setup, call and teardown together), then which
+compiled functions the compile time went to and what the persistent cache saved.
 """
 
 import argparse
@@ -50,6 +51,16 @@ def main(argv=None):
     table("worker", totals(rows, lambda r: r["worker"]))
     table("module", totals(rows, lambda r: r["test"].split("::")[0]))
     table(f"slowest {args.top} tests", totals(rows, lambda r: r["test"].split("/")[-1])[:args.top])
+    by_fun = collections.defaultdict(list)  # compiles of 1 s or more, by function name
+    for r in rows:
+        for fun, seconds in r.get("compiles", ()):
+            by_fun[fun].append(seconds)
+    if by_fun:
+        print(f"\n{'compiled function (compiles >= 1 s)':<60} {'count':>5} {'total s':>8} {'max s':>8}")
+        for fun, s in sorted(by_fun.items(), key=lambda kv: -sum(kv[1]))[:args.top]:
+            print(f"{fun[:60]:<60} {len(s):5d} {sum(s):8.1f} {max(s):8.1f}")
+        saved = sum(r.get("cache_saved", 0.0) for r in rows)
+        print(f"persistent-cache hits saved {saved:.0f} s of compilation")
 
 
 if __name__ == "__main__":

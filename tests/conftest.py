@@ -101,10 +101,14 @@ _COMPILE_LOG = os.environ.get("BAYES_SIDESWIPE_COMPILE_LOG")
 _JAX_SECONDS = {}
 
 
-def _record_jax_event(name, seconds, **_):
+def _record_jax_event(name, seconds, **kwargs):
     for key in ("backend_compile", "jaxpr_trace", "jaxpr_to_mlir"):
         if key in name:
             _JAX_SECONDS[key] = _JAX_SECONDS.get(key, 0.0) + seconds
+    if "backend_compile" in name and seconds >= 1.0:  # which functions the compile time goes to
+        _JAX_SECONDS.setdefault("compiles", []).append([kwargs.get("fun_name", "?"), round(seconds, 2)])
+    if name == "/jax/compilation_cache/compile_time_saved_sec":
+        _JAX_SECONDS["cache_saved"] = _JAX_SECONDS.get("cache_saved", 0.0) + seconds
 
 
 if _COMPILE_LOG:
