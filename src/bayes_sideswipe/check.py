@@ -177,17 +177,19 @@ def model(data, effects=(), population="fixed", mixture=False):
     import numpyro
     import numpyro.distributions as dist
 
+    from .distributions import Beta
+
     flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
     n = data["obs"].shape[0]
     loc, sd, lo, hi = K_PRIOR
     learned = population == "learned"
     with numpyro.plate("tests", n):
-        e = numpyro.sample("e", dist.Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
+        e = numpyro.sample("e", Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
         if learned:  # densities: the population factor below
             mu, u = (numpyro.sample(site, dist.Uniform(0.0, 1.0)) for site in ("mu_frac", "mu_ns_u"))
         else:
-            mu = numpyro.sample("mu_frac", dist.Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
-            u = numpyro.sample("mu_ns_u", dist.Beta(1.0, data["ns_b"]))
+            mu = numpyro.sample("mu_frac", Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]))
+            u = numpyro.sample("mu_ns_u", Beta(1.0, data["ns_b"]))
         z = numpyro.sample("phi_z", dist.Normal(0.0, 1.0))
         k = numpyro.sample("k", dist.TruncatedNormal(loc, sd, low=lo, high=hi))
         zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
@@ -264,11 +266,12 @@ def _population_density_fn():
     """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`)."""
     import jax
     import jax.numpy as jnp
-    import numpyro.distributions as dist
+
+    from .distributions import Beta
 
     def f(open_group, sideswipe, logit_m, log_c, log_b, mu, u):
         m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
-        lp_s, lp_ns = dist.Beta(m * c, (1.0 - m) * c).log_prob(mu), dist.Beta(1.0, jnp.exp(log_b)).log_prob(u)
+        lp_s, lp_ns = Beta(m * c, (1.0 - m) * c).log_prob(mu), Beta(1.0, jnp.exp(log_b)).log_prob(u)
         # an open-group test carries both laws (the mixture in model); a known one only its group's
         return jnp.sum(jnp.where(open_group, lp_s + lp_ns, jnp.where(sideswipe, lp_s, lp_ns)))
 

@@ -369,10 +369,11 @@ def post_velocity(v0, d, phi, gamma, e, mu_frac, k):
 def population_log_density(x, mean, conc, w):
     """log of ``(1 - w) Beta(x; mean*conc, (1-mean)*conc) + w Uniform(0, 1)`` (``w = 0``: the Beta alone)."""
     import jax.numpy as jnp
-    import numpyro.distributions as dist
     from jax.scipy.special import logsumexp
 
-    beta = dist.Beta(mean * conc, (1.0 - mean) * conc).log_prob(x)
+    from .distributions import Beta
+
+    beta = Beta(mean * conc, (1.0 - mean) * conc).log_prob(x)
     if w is None:
         return beta
     return logsumexp(jnp.stack([jnp.log1p(-w) + beta, jnp.log(w) + 0.0 * x]), axis=0)
@@ -391,6 +392,8 @@ def _beta_population(q, hyper, g, gf, n, n_fitted, n_groups, robust, near_one=No
     import numpyro
     import numpyro.distributions as dist
 
+    from .distributions import Beta
+
     loc0, shared_sd, tau_sd, conc_loc, conc_sd = hyper
     shared = numpyro.sample(f"{q}_shared", dist.Normal(loc0, shared_sd))
     tau = numpyro.sample(f"{q}_tau", dist.HalfNormal(tau_sd))
@@ -407,7 +410,7 @@ def _beta_population(q, hyper, g, gf, n, n_fitted, n_groups, robust, near_one=No
         mean, conc = jnp.where(near_one, ns_mean, mean), jnp.where(near_one, ns_conc, conc)
     mean = numpyro.deterministic(f"{q}_mean", mean)
     conc = numpyro.deterministic(f"{q}_conc", conc)
-    w = numpyro.sample(f"{q}_w", dist.Beta(*W_PRIOR)) if robust else None
+    w = numpyro.sample(f"{q}_w", Beta(*W_PRIOR)) if robust else None
 
     def per_test(site, factor, plate, size, groups):
         with numpyro.plate(plate, size):

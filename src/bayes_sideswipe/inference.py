@@ -568,6 +568,8 @@ def model(shape, data):
     import numpyro
     import numpyro.distributions as dist
 
+    from .distributions import Beta
+
     values = {}
     speeds = []
     for i, name in enumerate(shape.vehicles):
@@ -581,7 +583,7 @@ def model(shape, data):
     gamma = _scaled_interval("gamma", data["gamma_bounds"], data["gamma_ref"])
     mu_frac = _scaled_interval("mu_frac", data["mu_bounds"], data["mu_ref"]) if any(shape.sideswipe) else 1.0
     if not all(shape.sideswipe):
-        u = numpyro.sample("mu_ns_u", dist.Beta(1.0, data["ns_mu_b"]))
+        u = numpyro.sample("mu_ns_u", Beta(1.0, data["ns_mu_b"]))
         mu_ns = numpyro.deterministic("mu_ns", 1.0 - (1.0 - MU_NS_LOW) * u)
     nominal = nominal_inputs(data)
     for i, names in enumerate(shape.uncertain):
