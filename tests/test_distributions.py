@@ -45,3 +45,19 @@ def test_compiled_density_is_much_smaller_than_numpyros():
         return jax.jit(f).lower(jnp.ones((2, 5)), jnp.full(5, 0.5)).as_text().count("\n")
 
     assert lines(Beta) < lines(dist.Beta) / 3, (lines(Beta), lines(dist.Beta))
+
+
+def test_beta_logpdf_with_its_log_beta_given_is_jaxs_beta_logpdf():
+    from jax.scipy.stats import beta as jbeta
+    from scipy.special import betaln
+
+    from bayes_sideswipe.distributions import beta_logpdf, log_beta
+
+    lb = log_beta(A, B)
+    np.testing.assert_allclose(lb, betaln(A, B), rtol=1e-13)
+    for x in (-0.1, 0.0, *X, 1.0, 1.5):
+        xs = np.full_like(A, x)
+        want = jax.jit(jbeta.logpdf)(xs, A, B)
+        got = jax.jit(beta_logpdf)(xs, A, B, lb)
+        np.testing.assert_array_equal(got, want)
+    assert np.isnan(float(beta_logpdf(0.5, -1.0, 2.0, 0.0)))

@@ -13,7 +13,7 @@ samplers' draws are numpyro's bit for bit; on the boundary ``log B(a, b)`` is
 import jax
 import jax.numpy as jnp
 import numpyro.distributions as dist
-from jax.scipy.special import gammaln, xlogy
+from jax.scipy.special import gammaln, xlog1py, xlogy
 from numpyro.distributions.util import validate_sample
 
 
@@ -30,3 +30,24 @@ class Beta(dist.Beta):
         interior = self._dirichlet.log_prob(jnp.stack([safe_value, safe_complement], axis=-1))
         boundary = xlogy(a - 1.0, value) + xlogy(b - 1.0, 1.0 - value) - (gammaln(a) + gammaln(b) - gammaln(a + b))
         return jnp.where(is_boundary, jax.lax.stop_gradient(boundary), interior)
+
+
+def beta_logpdf(x, a, b, log_beta):
+    """``jax.scipy.stats.beta.logpdf(x, a, b)`` with ``log B(a, b)`` given (see :func:`log_beta`).
+
+    For a Beta whose ``a, b`` are data: its ``betaln`` (1138 lines of StableHLO,
+    a third of a reconstruction's log density) is computed once, not compiled
+    into the sampler. The same operations in the same order as jax's, so the
+    same bits.
+    """
+    log_linear = xlogy(a - 1.0, x) + xlog1py(b - 1.0, -x)
+    result = jnp.where((x > 1.0) | (x < 0.0), -jnp.inf, -log_beta + log_linear)
+    return jnp.where((a <= 0.0) | (b <= 0.0), jnp.nan, result)
+
+
+def log_beta(a, b):
+    """``log B(a, b)`` as a NumPy array, by jax's ``betaln`` (the value :func:`beta_logpdf` replaces)."""
+    import numpy as np
+    from jax.scipy.special import betaln
+
+    return np.asarray(betaln(jnp.asarray(a, dtype=jnp.float64), jnp.asarray(b, dtype=jnp.float64)))

@@ -23,7 +23,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import logsumexp
-from jax.scipy.stats import beta as jbeta
 from jax.scipy.stats import norm as jnorm
 from scipy import stats
 
@@ -388,14 +387,20 @@ def component_data(components):
     """The prior components' numbers as arrays (see :func:`case_data`)."""
     f = functools.partial(np.asarray, dtype=np.float64)
     comps = components or ()
+    from .distributions import log_beta
+
     ss = [x for x in comps if x.sideswipe]
     ns = [x for x in comps if not x.sideswipe]
+    comp_e = f([x.e for x in comps]).reshape(-1, 2)
+    ss_mu = f(ss[0].mu_frac if ss else (1.0, 1.0))
     return {
         "comp_logw": f([np.log(x.weight) for x in comps]),
-        "comp_e": f([x.e for x in comps]).reshape(-1, 2),
+        "comp_e": comp_e,
+        "comp_e_log_beta": log_beta(comp_e[:, 0], comp_e[:, 1]),
         "comp_gamma": f([x.gamma for x in comps]).reshape(-1, 2),
         "comp_log_norm": f([x.log_norm for x in comps]),
-        "ss_mu": f(ss[0].mu_frac if ss else (1.0, 1.0)),
+        "ss_mu": ss_mu,
+        "ss_mu_log_beta": log_beta(ss_mu[0], ss_mu[1]),
         "ss_log_norm_mu": f(ss[0].log_norm_mu if ss else 0.0),
         "ns_mu_b": f(ns[0].mu_ns_b if ns else 1.0),
     }
@@ -542,9 +547,12 @@ def _component_log_prior(sideswipe, data, e, mu_frac, gamma):
     prior there, a pseudo-prior where the group uses the non-sideswipe latent
     (see :func:`model`).
     """
-    log_mu = (jbeta.logpdf(mu_frac, *data["ss_mu"]) - data["ss_log_norm_mu"]) if any(sideswipe) else 0.0
+    from .distributions import beta_logpdf
+
+    log_mu = ((beta_logpdf(mu_frac, *data["ss_mu"], data["ss_mu_log_beta"]) - data["ss_log_norm_mu"])
+              if any(sideswipe) else 0.0)
     return jnp.stack([
-        data["comp_logw"][g] - data["comp_log_norm"][g] + jbeta.logpdf(e, *data["comp_e"][g])
+        data["comp_logw"][g] - data["comp_log_norm"][g] + beta_logpdf(e, *data["comp_e"][g], data["comp_e_log_beta"][g])
         + jnorm.logpdf(gamma, *data["comp_gamma"][g]) + log_mu
         for g in range(len(sideswipe))
     ], axis=-1)
