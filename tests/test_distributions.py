@@ -51,13 +51,13 @@ def test_beta_logpdf_with_its_log_beta_given_is_jaxs_beta_logpdf():
     from jax.scipy.stats import beta as jbeta
     from scipy.special import betaln
 
-    from bayes_sideswipe.distributions import beta_logpdf, log_beta
+    from bayes_sideswipe.distributions import beta_logpdf
 
-    lb = log_beta(A, B)
-    np.testing.assert_allclose(lb, betaln(A, B), rtol=1e-13)
+    lb = betaln(A, B)
     for x in (-0.1, 0.0, *X, 1.0, 1.5):
         xs = np.full_like(A, x)
         want = jax.jit(jbeta.logpdf)(xs, A, B)
         got = jax.jit(beta_logpdf)(xs, A, B, lb)
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-12)  # scipy's and jax's betaln: a few ulp apart
+        assert np.array_equal(np.isfinite(got), np.isfinite(want))
     assert np.isnan(float(beta_logpdf(0.5, -1.0, 2.0, 0.0)))

@@ -33,21 +33,12 @@ class Beta(dist.Beta):
 
 
 def beta_logpdf(x, a, b, log_beta):
-    """``jax.scipy.stats.beta.logpdf(x, a, b)`` with ``log B(a, b)`` given (see :func:`log_beta`).
+    """``jax.scipy.stats.beta.logpdf(x, a, b)`` with ``log B(a, b)`` given (``scipy.special.betaln``).
 
     For a Beta whose ``a, b`` are data: its ``betaln`` (1138 lines of StableHLO,
-    a third of a reconstruction's log density) is computed once, not compiled
-    into the sampler. The same operations in the same order as jax's, so the
-    same bits.
+    a third of a reconstruction's log density) is computed once on the host,
+    not compiled into the sampler. jax's operations otherwise, in its order.
     """
     log_linear = xlogy(a - 1.0, x) + xlog1py(b - 1.0, -x)
     result = jnp.where((x > 1.0) | (x < 0.0), -jnp.inf, -log_beta + log_linear)
     return jnp.where((a <= 0.0) | (b <= 0.0), jnp.nan, result)
-
-
-def log_beta(a, b):
-    """``log B(a, b)`` as a NumPy array, by jax's ``betaln`` (the value :func:`beta_logpdf` replaces)."""
-    import numpy as np
-    from jax.scipy.special import betaln
-
-    return np.asarray(betaln(jnp.asarray(a, dtype=jnp.float64), jnp.asarray(b, dtype=jnp.float64)))

@@ -387,7 +387,7 @@ def component_data(components):
     """The prior components' numbers as arrays (see :func:`case_data`)."""
     f = functools.partial(np.asarray, dtype=np.float64)
     comps = components or ()
-    from .distributions import log_beta
+    from scipy.special import betaln
 
     ss = [x for x in comps if x.sideswipe]
     ns = [x for x in comps if not x.sideswipe]
@@ -396,11 +396,11 @@ def component_data(components):
     return {
         "comp_logw": f([np.log(x.weight) for x in comps]),
         "comp_e": comp_e,
-        "comp_e_log_beta": log_beta(comp_e[:, 0], comp_e[:, 1]),
+        "comp_e_log_beta": betaln(comp_e[:, 0], comp_e[:, 1]),  # see distributions.beta_logpdf
         "comp_gamma": f([x.gamma for x in comps]).reshape(-1, 2),
         "comp_log_norm": f([x.log_norm for x in comps]),
         "ss_mu": ss_mu,
-        "ss_mu_log_beta": log_beta(ss_mu[0], ss_mu[1]),
+        "ss_mu_log_beta": betaln(ss_mu[0], ss_mu[1]),
         "ss_log_norm_mu": f(ss[0].log_norm_mu if ss else 0.0),
         "ns_mu_b": f(ns[0].mu_ns_b if ns else 1.0),
     }
