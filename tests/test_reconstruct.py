@@ -61,7 +61,8 @@ def test_inconsistent_evidence_is_flagged_not_confident():
     """A yaw rate the physics cannot produce with that ΔV: the result must say it is unreliable."""
     case = load_case("cases/cf11002.yaml")
     items = tuple(dataclasses.replace(i, value=-i.value) if i.kind == "yaw_rate" else i for i in case.evidence)
-    rec = reconstruct(small(dataclasses.replace(case, evidence=items), chains=4, draws=500), progress=False)
+    # SMALL as test_same_case_and_seed_give_identical_numbers: one compiled sampler for both (issue 12)
+    rec = reconstruct(small(dataclasses.replace(case, evidence=items)), progress=False)
     assert not rec.trustworthy
     assert any("yaw_rate" in p for p in rec.summary["problems"])
 
