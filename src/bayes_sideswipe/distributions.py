@@ -37,7 +37,9 @@ def beta_logpdf(x, a, b, log_beta):
 
     For a Beta whose ``a, b`` are data: its ``betaln`` (1138 lines of StableHLO,
     a third of a reconstruction's log density) is computed once on the host,
-    not compiled into the sampler. jax's operations otherwise, in its order.
+    not compiled into the sampler. jax's operations otherwise, in its order;
+    scipy's ``log B`` is a few ulp from the one XLA compiled, so a
+    reconstruction's draws change (not their distribution).
     """
     log_linear = xlogy(a - 1.0, x) + xlog1py(b - 1.0, -x)
     result = jnp.where((x > 1.0) | (x < 0.0), -jnp.inf, -log_beta + log_linear)

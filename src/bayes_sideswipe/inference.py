@@ -25,6 +25,7 @@ import numpy as np
 from jax.scipy.special import logsumexp
 from jax.scipy.stats import norm as jnorm
 from scipy import stats
+from scipy.special import betaln
 
 from . import pim, trajectory
 from .priors import MU_NS_LOW, mu_ns_b_from_mean  # noqa: F401  (mu_ns_b_from_mean re-exported)
@@ -387,8 +388,6 @@ def component_data(components):
     """The prior components' numbers as arrays (see :func:`case_data`)."""
     f = functools.partial(np.asarray, dtype=np.float64)
     comps = components or ()
-    from scipy.special import betaln
-
     ss = [x for x in comps if x.sideswipe]
     ns = [x for x in comps if not x.sideswipe]
     comp_e = f([x.e for x in comps]).reshape(-1, 2)
