@@ -59,8 +59,13 @@ def main(argv=None):
         print(f"\n{'compiled function (compiles >= 1 s)':<60} {'count':>5} {'total s':>8} {'max s':>8}")
         for fun, s in sorted(by_fun.items(), key=lambda kv: -sum(kv[1]))[:args.top]:
             print(f"{fun[:60]:<60} {len(s):5d} {sum(s):8.1f} {max(s):8.1f}")
+        big = sum(sum(s) for s in by_fun.values())
+        total = sum(r.get("n_compiles", 0) for r in rows)
+        print(f"compiles under 1 s: {compile_ - big:.0f} s" + (f" ({total} compiles in all)" if total else ""))
         saved = sum(r.get("cache_saved", 0.0) for r in rows)
-        print(f"persistent-cache hits saved {saved:.0f} s of compilation")
+        read = sum(r.get("cache_read", 0.0) for r in rows)
+        print(f"persistent-cache hits saved {saved:.0f} s of compilation"
+              + (f" (reading them took {read:.0f} s)" if any("cache_read" in r for r in rows) else ""))
 
 
 if __name__ == "__main__":

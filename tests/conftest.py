@@ -105,10 +105,10 @@ def _record_jax_event(name, seconds, **kwargs):
     for key in ("backend_compile", "jaxpr_trace", "jaxpr_to_mlir"):
         if key in name:
             _JAX_SECONDS[key] = _JAX_SECONDS.get(key, 0.0) + seconds
-    if "backend_compile" in name and seconds >= 1.0:  # which functions the compile time goes to
-        _JAX_SECONDS.setdefault("compiles", []).append([kwargs.get("fun_name", "?"), round(seconds, 2)])
     if "backend_compile" in name:
         _JAX_SECONDS["n_compiles"] = _JAX_SECONDS.get("n_compiles", 0) + 1
+        if seconds >= 1.0:  # which functions the compile time goes to
+            _JAX_SECONDS.setdefault("compiles", []).append([kwargs.get("fun_name", "?"), round(seconds, 2)])
     for key, event in (("cache_saved", "compile_time_saved_sec"), ("cache_read", "cache_retrieval_time_sec")):
         if name == f"/jax/compilation_cache/{event}":  # a persistent-cache hit: what it saved, what reading it took
             _JAX_SECONDS[key] = _JAX_SECONDS.get(key, 0.0) + seconds
