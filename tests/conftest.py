@@ -11,15 +11,34 @@ import pytest
 from bayes_sideswipe import database
 
 
-def pytest_collection_modifyitems(config, items):
-    """Modules with slow tests first (stable: each module keeps its order).
+# Test modules by measured worker seconds, longest first (clean-clone run of 2026-12-21 with the compile log;
+# `python bench/suite_time.py LOG` prints the module table to refresh this from). Modules not listed follow,
+# in collection order.
+LONGEST_FIRST = ("test_batch", "test_priors_update", "test_check_null", "test_check", "test_reconstruct",
+                 "test_trajectory", "test_hierarchical", "test_priors_safety", "test_check_cli", "test_validate",
+                 "test_report", "test_check_records", "test_cli", "test_analysis", "test_distributions",
+                 "test_check_sampler", "test_video", "test_doe", "test_pim")
 
-    pytest-xdist's loadfile hands out modules in collection order; starting the
-    long ones first lets the two workers finish together instead of one waiting
-    on the last long module.
+
+def pytest_configure(config):
+    """Keep the order of :func:`pytest_collection_modifyitems` under pytest-xdist's loadfile.
+
+    By default loadfile re-sorts modules by their number of tests (test_database.py's 162 quick ones first),
+    and on two workers one finished 143 s after the other (issue 12).
     """
-    slow = {item.module.__name__ for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.module.__name__ not in slow)
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(config, items):
+    """Modules longest first (:data:`LONGEST_FIRST`; stable: each module keeps its tests' order).
+
+    pytest-xdist's loadfile gives a worker the next module when it is nearly done with its last one, so
+    longest-first is the usual list scheduling: on the measured times, 1536 and 1537 s of work for the two
+    workers against 1608 and 1465 s in test-count order.
+    """
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.module.__name__, len(rank)))
 
 
 @pytest.fixture(scope="module", autouse=True)
