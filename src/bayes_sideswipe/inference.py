@@ -27,7 +27,7 @@ from jax.scipy.stats import norm as jnorm
 from scipy import stats
 from scipy.special import betaln
 
-from . import pim, trajectory
+from . import _jaxcache, pim, trajectory
 from .priors import MU_NS_LOW, mu_ns_b_from_mean  # noqa: F401  (mu_ns_b_from_mean re-exported)
 
 SIDESWIPE_GROUPS = ("barrier_sideswipe", "vehicle_sideswipe")
@@ -675,11 +675,10 @@ def enable_compilation_cache():
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    # A size limit makes JAX hold a file lock (the filelock package) around each cache read and write.
-    # Without one it writes entries in place, unlocked, and a process that reads an entry another is
-    # still writing deserialises a partial file and aborts: seen with `sweep --workers 2` running beside
-    # the test suite. 8 GiB: far above what this package compiles, so in practice nothing is evicted.
-    jax.config.update("jax_compilation_cache_max_size", 8 * 2**30)
+    # Whole entries renamed into place, no lock, no eviction scan (_jaxcache): JAX's own cache either
+    # lets a process read a partial entry another is still writing (seen with `sweep --workers 2` beside
+    # the test suite: the reader aborts) or, with a size limit, lists the whole folder before each write.
+    _jaxcache.install(folder)
     return folder
 
 

@@ -1,0 +1,52 @@
+"""The persistent compilation cache: whole entries renamed into place, no lock, no eviction (issue 12)."""
+
+import os
+
+import jax
+import pytest
+from jax._src import compilation_cache as cc
+from jax._src import lru_cache
+
+from bayes_sideswipe import _jaxcache, inference
+
+
+def test_the_package_cache_is_installed_without_eviction(monkeypatch):
+    folder = inference.enable_compilation_cache()
+    cache = cc._cache
+    assert isinstance(cache, lru_cache.LRUCache) and type(cache).__name__ == "AtomicFileCache"
+    assert str(cache.path) == str(folder) and not cache.eviction_enabled  # no lock, no folder scan
+    used = []
+    for name in ("get", "put"):
+        method = getattr(cache, name)
+        monkeypatch.setattr(cache, name, lambda *a, _m=method, _n=name: used.append(_n) or _m(*a))
+    jax.jit(lambda v: v * 7.25 + 0.5).lower(jax.numpy.arange(3.0)).compile()  # a compile goes through it
+    assert used[0] == "get" and set(used) <= {"get", "put"}
+    assert cache.get("no-such-key") is None
+
+
+def test_an_entry_is_written_whole_once_and_a_failed_write_leaves_nothing(tmp_path, monkeypatch):
+    cache = _jaxcache.atomic_file_cache(lru_cache, tmp_path)
+    cache.put("k1", b"first")
+    cache.put("k1", b"second")  # an existing key is kept, as JAX's cache does
+    assert cache.get("k1") == b"first"
+    assert sorted(os.listdir(tmp_path)) == ["k1-cache"]
+
+    def killed(src, dst):
+        raise KeyboardInterrupt  # interrupted between writing and renaming
+
+    monkeypatch.setattr(_jaxcache.os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        cache.put("k2", b"x" * 100_000)
+    assert cache.get("k2") is None and sorted(os.listdir(tmp_path)) == ["k1-cache"]
+    with pytest.raises(ValueError, match="key cannot be empty"):
+        cache.put("", b"v")
+
+
+def test_without_the_private_api_jaxs_locked_cache_is_used(monkeypatch):
+    before = jax.config.jax_compilation_cache_max_size
+    monkeypatch.delattr(lru_cache, "LRUCache")
+    try:
+        assert _jaxcache.install("/nonexistent/never-created") is False
+        assert jax.config.jax_compilation_cache_max_size == 8 * 2**30
+    finally:
+        jax.config.update("jax_compilation_cache_max_size", before)
