@@ -30,6 +30,9 @@ def test_an_entry_is_written_whole_once_and_a_failed_write_leaves_nothing(tmp_pa
     cache.put("k1", b"second")  # an existing key is kept, as JAX's cache does
     assert cache.get("k1") == b"first"
     assert sorted(os.listdir(tmp_path)) == ["k1-cache"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert os.stat(tmp_path / "k1-cache").st_mode & 0o777 == 0o666 & ~umask  # readable as JAX's own entries
 
     def killed(src, dst):
         raise KeyboardInterrupt  # interrupted between writing and renaming

@@ -17,7 +17,7 @@ cache with its lock and size limit is used instead.
 
 import contextlib
 import os
-import tempfile
+import uuid
 
 
 def install(folder):
@@ -50,10 +50,11 @@ def atomic_file_cache(lru_cache, folder):
             path = self.path / f"{key}{lru_cache._CACHE_SUFFIX}"
             if path.exists():
                 return
-            # The prefix keeps a killed writer's leftover out of the cache's "*-cache" names.
-            fd, partial = tempfile.mkstemp(dir=self.path, prefix=".partial-")
+            # A name of its own per writer (created with the umask's permissions, as JAX's entries are);
+            # the prefix keeps a killed writer's leftover out of the cache's "*-cache" names.
+            partial = self.path / f".partial-{os.getpid()}-{uuid.uuid4().hex}"
             try:
-                with os.fdopen(fd, "wb") as f:
+                with open(partial, "xb") as f:
                     f.write(value)
                 os.replace(partial, path)
             except BaseException:
