@@ -42,12 +42,13 @@ def install(folder):
 
 def atomic_file_cache(lru_cache, folder):
     """JAX's ``LRUCache`` without eviction (so without its lock), each new entry renamed into place whole."""
+    suffix = lru_cache._CACHE_SUFFIX  # looked up here: a JAX without it falls back in install()
 
     class AtomicFileCache(lru_cache.LRUCache):
         def put(self, key, value):
             if not key:
                 raise ValueError("key cannot be empty")
-            path = self.path / f"{key}{lru_cache._CACHE_SUFFIX}"
+            path = self.path / f"{key}{suffix}"
             if path.exists():
                 return
             # A name of its own per writer (created with the umask's permissions, as JAX's entries are);
