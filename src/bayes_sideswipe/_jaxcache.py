@@ -18,20 +18,25 @@ cache with its lock and size limit is used instead.
 import contextlib
 import os
 import uuid
+from pathlib import Path
 
 
 def install(folder):
-    """Use an :func:`atomic_file_cache` in ``folder`` as this process's persistent cache; False if JAX's is used."""
+    """Use an :func:`atomic_file_cache` in ``folder`` as this process's persistent cache; False if JAX's is used.
+
+    Called at every fit (inference.enable_compilation_cache): the cache already installed for ``folder`` is kept.
+    """
     import jax
 
     try:  # private API: see the module docstring
         from jax._src import compilation_cache as cc
         from jax._src import lru_cache
 
-        cache = atomic_file_cache(lru_cache, folder)
         with cc._cache_initialized_mutex:
-            cc._cache = cache
-            cc._cache_initialized = True
+            current = cc._cache
+            if not (type(current).__name__ == "AtomicFileCache" and current.path == Path(folder)):
+                cc._cache = atomic_file_cache(lru_cache, folder)
+                cc._cache_initialized = True
         return True
     except (ImportError, AttributeError, TypeError):
         # A size limit makes JAX hold its file lock (the filelock package) around each cache read and write.
@@ -51,8 +56,9 @@ def atomic_file_cache(lru_cache, folder):
             path = self.path / f"{key}{suffix}"
             if path.exists():
                 return
-            # A name of its own per writer (created with the umask's permissions, as JAX's entries are);
-            # the prefix keeps a killed writer's leftover out of the cache's "*-cache" names.
+            # Not _io.write_atomic: bytes, no fsync per entry (a lost entry is only compiled again; a cold
+            # suite writes thousands), and the umask's permissions, as JAX's own entries have. A name of its
+            # own per writer; the prefix keeps a killed writer's leftover out of the cache's "*-cache" names.
             partial = self.path / f".partial-{os.getpid()}-{uuid.uuid4().hex}"
             try:
                 with open(partial, "xb") as f:
