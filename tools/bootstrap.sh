@@ -27,9 +27,16 @@ if [ ! -x .venv/bin/python ]; then
   echo "creating .venv with $("$py" --version 2>&1) ($py)"
   "$py" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip
-if [ "$extra" = "test" ]; then
-  .venv/bin/python -m pip install -q -e ".[test]"
+target="."
+[ "$extra" = "test" ] && target=".[test]"
+# uv installs what pip would (the newest releases that satisfy pyproject.toml) in a fraction of the time:
+# 36 s against pip's 106 s from empty caches on this 2-core machine (issue 12: CI time). Its bytecode is
+# compiled at install, as pip's is: with PYTHONDONTWRITEBYTECODE set (as here) the first imports would
+# otherwise compile it in every process (17 s against 5 s). pip does the install where uv cannot be had.
+if .venv/bin/python -m pip install -q "uv>=0.5" 2>/dev/null; then
+  .venv/bin/python -m uv pip install -q --compile-bytecode --python .venv/bin/python -e "$target"
 else
-  .venv/bin/python -m pip install -q -e .
+  echo "uv unavailable: installing with pip" >&2
+  .venv/bin/python -m pip install -q --upgrade pip
+  .venv/bin/python -m pip install -q -e "$target"
 fi
