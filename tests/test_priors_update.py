@@ -30,7 +30,7 @@ CREATED = "2026-12-13"
 # Reduced sampler settings (the update refuses them as unreliable; the tests pass allow_unreliable). One chain:
 # the shifted fixture's mu/mu0 predictive means with two chains were 0.8519, 0.7984, 0.7392 (5, 20, 80 tests;
 # v3 0.8720, truth 0.70) and with one 0.8534, 0.7987, 0.7390, against steps of 0.02-0.06 that the tests
-# compare; its three fits took 143 s with two chains, 53 s with one (issue 12).
+# compare; its three fits took 143 s with two chains compiling, 53 s with one from cached compilations (issue 12).
 QUICK = H.Settings(chains=1, warmup=300, draws=300, n_predictive=8000)
 COLUMNS = ["test_id", "vehicle_label", "configuration", "group", "v0", "d", "phi", "gamma",
            "vx_post", "vy_post", "omega_post", "e", "mu_frac", "dv_reported", "omega"]
