@@ -713,12 +713,13 @@ def build_mcmc(case, components, *, progress=True):
                       # A trajectory is a long scan: reverse mode through it costs ~15 forward passes, forward
                       # mode one per latent (a handful), so forward mode is faster when the case has one.
                       forward_mode_differentiation=bool(scene_vehicles(shape)))
-        # numpyro's progress-bar and no-progress-bar loops are compiled
-        # differently and give different draws for the same seed; always run the
-        # progress-bar loop and only hide the bar, so the display cannot change
-        # the numbers.
+        # numpyro's loop without a progress bar, always: with vectorized chains the bar's loop is another
+        # compiled loop (other draws for the same seed) whose host callbacks keep it out of the persistent
+        # cache, so every process compiled it again (17-25 s for the pickup case, issue 12); numpyro also
+        # drops the bar by itself where CI or PYTEST_XDIST_WORKER is set, so the numbers depended on the
+        # environment. run_mcmc prints a line instead of the bar.
         mcmc = MCMC(kernel, num_warmup=warmup, num_samples=draws, num_chains=chains,
-                    chain_method=chain_method, progress_bar=True, jit_model_args=True)
+                    chain_method=chain_method, progress_bar=False, jit_model_args=True)
         mcmc.compiled = False
         _SAMPLERS[shape] = mcmc
     mcmc.show_progress = progress
@@ -730,17 +731,26 @@ def run_mcmc(mcmc, *args, show_progress=True, phase="run", **kwargs):
 
     The bar is hidden by sending stderr (where tqdm writes) to /dev/null, so
     the progress-bar code path, and hence the draws, stay the same either way.
+    A sampler without a bar (build_mcmc's) gets a line before and after instead.
     """
     import contextlib
     import os
     import sys
+    import time
 
     if show_progress and not getattr(mcmc, "compiled", True):
         print("compiling the sampler for this case shape (once per shape and process; "
               "the persistent cache shortens later runs) ...", file=sys.stderr, flush=True)
+    barless = show_progress and not mcmc.progress_bar
+    if barless:  # a sampler built without numpyro's bar (build_mcmc): one line before, one after
+        print(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...",
+              file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
     with open(os.devnull, "w") as sink, (contextlib.nullcontext() if show_progress
                                          else contextlib.redirect_stderr(sink)):
         getattr(mcmc, phase)(*args, **kwargs)
+    if barless:
+        print(f"sampled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     mcmc.compiled = True
 
 
