@@ -28,7 +28,7 @@ if [ ! -x .venv/bin/python ]; then
   "$py" -m venv .venv
 fi
 target="."
-[ "$extra" = "test" ] && target=".[test]"
+if [ "$extra" = "test" ]; then target=".[test]"; fi
 # uv installs what pip would (the newest releases that satisfy pyproject.toml) in a fraction of the time:
 # 36 s against pip's 106 s from empty caches on this 2-core machine (issue 12: CI time). Its bytecode is
 # compiled at install, as pip's is: with PYTHONDONTWRITEBYTECODE set (as here) the first imports would
