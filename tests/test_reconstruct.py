@@ -50,6 +50,32 @@ def test_same_case_and_seed_give_identical_numbers():
     assert not np.array_equal(np.asarray(a["speed_fusion"]), np.asarray(c["speed_fusion"]))
 
 
+def test_draws_do_not_depend_on_the_ci_environment():
+    """numpyro drops its progress bar by itself where CI or PYTEST_XDIST_WORKER is set, and with vectorized chains
+    its bar's loop draws other numbers; reconstruct's sampler runs without the bar everywhere, so a process
+    without those variables draws what this one does (issue 12). Failed before: 2 x 300 draws, other sha256."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    case = small(load_case("cases/cf11002.yaml"))
+    assert case.sampler.chain_method == "vectorized"
+    draws = np.asarray(inference.run_nuts(case, _components(case), progress=False).get_samples()["speed_fusion"])
+    code = ("import dataclasses, hashlib, numpy as np\n"
+            "from bayes_sideswipe import inference, priors\n"
+            "from bayes_sideswipe.case import load_case\n"
+            "c = load_case('cases/cf11002.yaml')\n"
+            f"c = dataclasses.replace(c, sampler=dataclasses.replace(c.sampler, **{SMALL!r}))\n"
+            "comps = inference.prior_components(priors.load_priors(c.collision.priors_file, c.collision.priors_version),"
+            " c.collision)\n"
+            "m = inference.run_nuts(c, comps, progress=True)\n"
+            "print(hashlib.sha256(np.asarray(m.get_samples()['speed_fusion']).tobytes()).hexdigest())\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("CI", "PYTEST_XDIST_WORKER")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split()[-1] == hashlib.sha256(draws.tobytes()).hexdigest(), out.stderr[-2000:]
+
+
 def _components(case):
     from bayes_sideswipe.priors import load_priors
 
