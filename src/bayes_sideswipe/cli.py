@@ -177,7 +177,7 @@ def add_reconstruct_arguments(p):
     p.add_argument("--draws", type=int)
     p.add_argument("--warmup", type=int)
     p.add_argument("--chain-method", choices=("sequential", "parallel", "vectorized"))
-    p.add_argument("--no-progress", action="store_true", help="no progress bar while sampling")
+    p.add_argument("--no-progress", action="store_true", help="no progress messages while sampling")
     p.add_argument("--allow-unreliable", action="store_true",
                    help="exit 0 even when diagnostics or evidence checks fail (the report still says so)")
     p.set_defaults(func=_reconstruct)
