@@ -540,7 +540,7 @@ def fit(df=None, settings=Settings(), *, added=None, progress=False):
                   dense_mass=settings.dense_mass)
     # numpyro's progress-bar loop, its bar hidden by run_mcmc when not wanted. With sequential chains both of
     # numpyro's loops draw the same numbers (numpyro drops the bar in pytest-xdist workers, and the v3 pin
-    # test passes there); this one is not traced again when the sampler runs a second time.
+    # test passes there), so the display cannot change the draws.
     mcmc = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws, num_chains=settings.chains,
                 chain_method=settings.chain_method, progress_bar=True)
     run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
