@@ -185,7 +185,8 @@ def test_simulation_based_calibration_rest_position_case_reduced():
 
     One compiled sampler and one compiled Laplace start for all 10 simulations; one chain each (the ranks
     need draws, not R-hat; two chains took 249 s in a loaded suite run, 511 s when the start was compiled
-    per simulation)."""
+    per simulation). Warm-up 100, not 150: the chains start from the Laplace approximation with its
+    covariance as mass, and 150 draws keep the ranks (alone: 174 -> 153 s; issue 12)."""
     import dataclasses
 
     from bayes_sideswipe.calibration import simulate_and_reconstruct
@@ -193,7 +194,7 @@ def test_simulation_based_calibration_rest_position_case_reduced():
 
     case = load_case(CASE)
     n = 10
-    one_chain = dataclasses.replace(case.sampler, chains=1, warmup=150, draws=150)
+    one_chain = dataclasses.replace(case.sampler, chains=1, warmup=100, draws=150)
     cal = simulate_and_reconstruct(case, n, seed=5, sampler=one_chain)
     cov = cal.coverage()
     # Binomial(10, p): each bound is crossed with probability < 0.2 % by a calibrated sampler.
