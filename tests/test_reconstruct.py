@@ -1,6 +1,7 @@
 """Reconstruction: the CF11002 case recovers the known speed; reproducibility; calibration; conflicts."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,14 +63,11 @@ def test_draws_do_not_depend_on_the_ci_environment():
     case = small(load_case("cases/cf11002.yaml"))
     assert case.sampler.chain_method == "vectorized"
     draws = np.asarray(inference.run_nuts(case, _components(case), progress=False).get_samples()["speed_fusion"])
-    code = ("import dataclasses, hashlib, numpy as np\n"
-            "from bayes_sideswipe import inference, priors\n"
-            "from bayes_sideswipe.case import load_case\n"
-            "c = load_case('cases/cf11002.yaml')\n"
-            f"c = dataclasses.replace(c, sampler=dataclasses.replace(c.sampler, **{SMALL!r}))\n"
-            "comps = inference.prior_components(priors.load_priors(c.collision.priors_file, c.collision.priors_version),"
-            " c.collision)\n"
-            "m = inference.run_nuts(c, comps, progress=True)\n"
+    code = ("import hashlib, sys, numpy as np\n"
+            f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+            "import test_reconstruct as T\n"
+            "c = T.small(T.load_case('cases/cf11002.yaml'))\n"
+            "m = T.inference.run_nuts(c, T._components(c), progress=True)\n"
             "print(hashlib.sha256(np.asarray(m.get_samples()['speed_fusion']).tobytes()).hexdigest())\n")
     env = {k: v for k, v in os.environ.items() if k not in ("CI", "PYTEST_XDIST_WORKER")}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
