@@ -51,6 +51,47 @@ def test_same_case_and_seed_give_identical_numbers():
     assert not np.array_equal(np.asarray(a["speed_fusion"]), np.asarray(c["speed_fusion"]))
 
 
+def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
+    """run_nuts samples with its own loop, compiled once per sampler (issue 12: a further case of a shape no
+    longer traces, lowers and loads its sampler again). It must give numpyro's MCMC.run draws bit for bit, for
+    the first case of a fresh sampler and for a further case (other evidence, other seed), each against a
+    fresh sampler: a case's numbers must not depend on which cases ran before it in the process. (A jitted
+    chain start, tried, gave other bits for the further case here: not adopted.)"""
+    import jax
+
+    base = small(load_case("cases/cf11002.yaml"))
+    further = small(dataclasses.replace(base, evidence=tuple(dataclasses.replace(e, value=1.02 * e.value)
+                                                             for e in base.evidence)), seed=3)
+    comps = _components(base)
+    shape = inference.case_shape(base, comps)
+    assert inference.case_shape(further, comps) == shape
+
+    def fresh():  # a sampler of the shape as build_mcmc makes it, not the process's shared one
+        kept = inference._SAMPLERS.pop(shape, None)
+        try:
+            return inference.build_mcmc(base, comps, progress=False)
+        finally:
+            inference._SAMPLERS.pop(shape, None)
+            if kept is not None:
+                inference._SAMPLERS[shape] = kept
+
+    def states(mcmc):
+        return {**mcmc.get_samples(group_by_chain=True), **mcmc.get_extra_fields(group_by_chain=True)}
+
+    shared = fresh()
+    for i, case in enumerate((base, further)):
+        mine = states(inference.run_nuts(case, comps, progress=False, mcmc=shared))
+        assert shared.compiled_loop is loop if i else True  # the further case reuses the first one's loop
+        loop = shared.compiled_loop
+        ref = fresh()
+        inference.run_mcmc(ref, jax.random.PRNGKey(case.sampler.seed), inference.case_data(case, comps),
+                           show_progress=False, extra_fields=inference.SAMPLE_FIELDS[1:])
+        ref = states(ref)
+        assert set(mine) == set(ref)
+        for site in ref:
+            np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(ref[site]), err_msg=f"case {i}: {site}")
+
+
 def test_draws_do_not_depend_on_the_ci_environment():
     """numpyro drops its progress bar by itself where CI or PYTEST_XDIST_WORKER is set, and with vectorized chains
     its bar's loop draws other numbers; reconstruct's sampler runs without the bar everywhere, so a process

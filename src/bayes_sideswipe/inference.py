@@ -726,6 +726,10 @@ def build_mcmc(case, components, *, progress=True):
     return mcmc
 
 
+COMPILING = ("compiling the sampler for this case shape (once per shape and process; "
+             "the persistent cache shortens later runs) ...")
+
+
 def run_mcmc(mcmc, *args, show_progress=True, phase="run", **kwargs):
     """``mcmc.run(*args, **kwargs)`` (``phase="warmup"``: ``mcmc.warmup``), with numpyro's progress bar shown or hidden.
 
@@ -739,8 +743,7 @@ def run_mcmc(mcmc, *args, show_progress=True, phase="run", **kwargs):
     import time
 
     if show_progress and not getattr(mcmc, "compiled", True):
-        print("compiling the sampler for this case shape (once per shape and process; "
-              "the persistent cache shortens later runs) ...", file=sys.stderr, flush=True)
+        print(COMPILING, file=sys.stderr, flush=True)
     barless = show_progress and not mcmc.progress_bar
     if barless:  # a sampler built without numpyro's bar (build_mcmc): one line before, one after
         print(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...",
@@ -768,10 +771,73 @@ def run_nuts(case, components, *, progress=True, mcmc=None):
         # numpyro reads the kernel's initial inverse mass matrix at each run's init (not compiled in), so
         # setting it per case keeps one compiled sampler per shape; the block is all sites (dense_mass=True).
         mcmc.sampler._inverse_mass_matrix = {tuple(sorted(init)): cov}
-    run_mcmc(mcmc, jax.random.PRNGKey(case.sampler.seed), data, init_params=init,
-             show_progress=getattr(mcmc, "show_progress", progress),
-             extra_fields=("diverging", "energy", "num_steps"))
+    key, show = jax.random.PRNGKey(case.sampler.seed), getattr(mcmc, "show_progress", progress)
+    if mcmc.chain_method == "vectorized" and mcmc.num_chains > 1:
+        run_compiled_loop(mcmc, key, data, init, show_progress=show)
+    else:
+        run_mcmc(mcmc, key, data, init_params=init, show_progress=show, extra_fields=SAMPLE_FIELDS[1:])
     return mcmc
+
+
+SAMPLE_FIELDS = ("z", "diverging", "energy", "num_steps")
+"""What a reconstruction keeps of each NUTS state (numpyro's field names)."""
+
+
+def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=True):
+    """``mcmc.run(rng_key, data, init_params=...)`` for vectorized chains, with a loop compiled once per sampler.
+
+    numpyro's ``MCMC.run`` rebuilds its loop's jitted body at every run, so a
+    further case of a known shape in one process traced, lowered and loaded its
+    sampler again (about 1 s of a 3 s pickup case, issue 12). Here numpyro's
+    own chain start runs as in ``MCMC.run`` (eagerly: jitted, it gives other
+    bits), then one jitted loop, kept on the sampler, applies numpyro's
+    vectorized NUTS kernel ``num_warmup`` times and then collects
+    ``num_samples`` states. The draws are ``MCMC.run``'s bit for bit
+    (tests/test_reconstruct.py); the results are stored where ``MCMC.run``
+    stores them, so ``get_samples`` and arviz's ``from_numpyro`` read them as usual.
+    """
+    import sys
+    import time
+
+    kernel = mcmc.sampler
+    if show_progress and not getattr(mcmc, "compiled", True):
+        print(COMPILING, file=sys.stderr, flush=True)
+    if show_progress:
+        print(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...",
+              file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    init_params = jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)), init_params)
+    keys = jax.random.split(rng_key, mcmc.num_chains)  # as MCMC.run
+    step = getattr(mcmc, "vectorized_step", None)
+    state = kernel.init(keys, mcmc.num_warmup, init_params, model_args=(data,), model_kwargs={})
+    if step is None:  # numpyro's init vmaps its kernel over the chains; kept from the first run
+        mcmc.vectorized_step = step = kernel._sample_fn
+        mcmc.compiled_loop = jax.jit(functools.partial(_warmup_and_draws, step, kernel.postprocess_fn,
+                                                       mcmc.num_warmup, mcmc.num_samples))
+    else:  # each init wraps the kernel in one more vmap; the loop keeps the first one
+        kernel._sample_fn = step
+    states, last = mcmc.compiled_loop(state, data)
+    mcmc._args, mcmc._kwargs = (data,), {}
+    mcmc._states = {f: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), v)  # (chain, draw, ...) as MCMC.run
+                    for f, v in zip(SAMPLE_FIELDS, states)}
+    mcmc._states_flat, mcmc._last_state = None, last
+    if show_progress:
+        print(f"sampled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    mcmc.compiled = True
+
+
+def _warmup_and_draws(step, postprocess_fn, num_warmup, num_samples, state, data):
+    """``num_warmup`` NUTS transitions, then ``num_samples`` more collected as SAMPLE_FIELDS (draw, chain, ...)."""
+    args, kwargs = (data,), {}
+    constrain = jax.vmap(postprocess_fn(args, kwargs))
+    state = jax.lax.fori_loop(0, num_warmup, lambda i, s: step(s, args, kwargs), state)
+
+    def draw(s, _):
+        s = step(s, args, kwargs)
+        return s, (constrain(s.z),) + tuple(getattr(s, f) for f in SAMPLE_FIELDS[1:])
+
+    last, states = jax.lax.scan(draw, state, None, length=num_samples)
+    return states, last
 
 
 LAPLACE_STARTS = 8
