@@ -78,11 +78,10 @@ def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
     def states(mcmc):
         return {**mcmc.get_samples(group_by_chain=True), **mcmc.get_extra_fields(group_by_chain=True)}
 
-    shared = fresh()
+    shared, loops = fresh(), []
     for i, case in enumerate((base, further)):
         mine = states(inference.run_nuts(case, comps, progress=False, mcmc=shared))
-        assert shared.compiled_loop is loop if i else True  # the further case reuses the first one's loop
-        loop = shared.compiled_loop
+        loops.append(shared.compiled_loop)
         ref = fresh()
         inference.run_mcmc(ref, jax.random.PRNGKey(case.sampler.seed), inference.case_data(case, comps),
                            show_progress=False, extra_fields=inference.SAMPLE_FIELDS[1:])
@@ -90,6 +89,7 @@ def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
         assert set(mine) == set(ref)
         for site in ref:
             np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(ref[site]), err_msg=f"case {i}: {site}")
+    assert loops[0] is loops[1]  # the further case ran the first one's compiled loop
 
 
 def test_draws_do_not_depend_on_the_ci_environment():
