@@ -827,16 +827,28 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
 
 
 def _warmup_and_draws(step, postprocess_fn, num_warmup, num_samples, state, data):
-    """``num_warmup`` NUTS transitions, then ``num_samples`` more collected as SAMPLE_FIELDS (draw, chain, ...)."""
+    """``num_warmup`` NUTS transitions, then ``num_samples`` more collected as SAMPLE_FIELDS (draw, chain, ...).
+
+    One loop over all transitions, as numpyro's ``fori_collect``: the kernel
+    is traced once (a warm-up loop and a draw loop traced it twice, 4 s more).
+    """
     args, kwargs = (data,), {}
     constrain = jax.vmap(postprocess_fn(args, kwargs))
-    state = jax.lax.fori_loop(0, num_warmup, lambda i, s: step(s, args, kwargs), state)
 
-    def draw(s, _):
+    def collect(s):
+        return (constrain(s.z),) + tuple(getattr(s, f) for f in SAMPLE_FIELDS[1:])
+
+    def put(i, s, buffers):
+        return jax.tree.map(lambda b, v: b.at[i].set(v), buffers, collect(s))
+
+    def transition(i, carry):
+        s, buffers = carry
         s = step(s, args, kwargs)
-        return s, (constrain(s.z),) + tuple(getattr(s, f) for f in SAMPLE_FIELDS[1:])
+        j = i - num_warmup
+        return s, jax.lax.cond(j >= 0, lambda b: put(j, s, b), lambda b: b, buffers)
 
-    last, states = jax.lax.scan(draw, state, None, length=num_samples)
+    buffers = jax.tree.map(lambda x: jnp.zeros((num_samples,) + x.shape, x.dtype), jax.eval_shape(collect, state))
+    last, states = jax.lax.fori_loop(0, num_warmup + num_samples, transition, (state, buffers))
     return states, last
 
 
