@@ -52,11 +52,14 @@ def test_same_case_and_seed_give_identical_numbers():
 
 
 def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
-    """run_nuts samples with its own loop, compiled once per sampler (issue 12: a further case of a shape no
-    longer traces, lowers and loads its sampler again). It must give numpyro's MCMC.run draws bit for bit, for
-    the first case of a fresh sampler and for a further case (other evidence, other seed), each against a
-    fresh sampler: a case's numbers must not depend on which cases ran before it in the process. (A jitted
-    chain start, tried, gave other bits for the further case here: not adopted.)"""
+    """run_nuts samples with its own loop, compiled once per sampler and saved as a jax.export program (issue 12:
+    a further case of a shape no longer traces, lowers and loads its sampler again; a later process does not
+    trace it). Its chains must be numpyro's MCMC.run chains bit for bit, for the first case of a fresh sampler
+    and for a further case (other evidence, other seed), each against a fresh sampler: a case's numbers must
+    not depend on which cases ran before it in the process. Deterministic sites (functions of each draw)
+    agree to 1e-12: XLA compiles the saved program's arithmetic for them in another order (seen on the
+    pickup case's mixture weights, 1e-14 apart). (A jitted chain start, tried, gave other chains for the
+    further case here: not adopted.)"""
     import jax
 
     base = small(load_case("cases/cf11002.yaml"))
@@ -87,8 +90,13 @@ def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
                            show_progress=False, extra_fields=inference.SAMPLE_FIELDS[1:])
         ref = states(ref)
         assert set(mine) == set(ref)
+        latent = set(shared.last_state.z) | set(inference.SAMPLE_FIELDS[1:])
         for site in ref:
-            np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(ref[site]), err_msg=f"case {i}: {site}")
+            if site in latent:  # the chains themselves, and the sampler's statistics: bit for bit
+                np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(ref[site]), err_msg=f"case {i}: {site}")
+            else:  # deterministic sites, functions of the draws: the saved program's arithmetic may differ in the last bits
+                np.testing.assert_allclose(np.asarray(mine[site]), np.asarray(ref[site]), rtol=1e-12, atol=1e-300,
+                                           err_msg=f"case {i}: {site}")
     assert loops[0] is loops[1]  # the further case ran the first one's compiled loop
 
 

@@ -54,19 +54,101 @@ def atomic_file_cache(lru_cache, folder):
             if not key:
                 raise ValueError("key cannot be empty")
             path = self.path / f"{key}{suffix}"
-            if path.exists():
-                return
-            # Not _io.write_atomic: bytes, no fsync per entry (a lost entry is only compiled again; a cold
-            # suite writes thousands), and the umask's permissions, as JAX's own entries have. A name of its
-            # own per writer; the prefix keeps a killed writer's leftover out of the cache's "*-cache" names.
-            partial = self.path / f".partial-{os.getpid()}-{uuid.uuid4().hex}"
-            try:
-                with open(partial, "xb") as f:
-                    f.write(value)
-                os.replace(partial, path)
-            except BaseException:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(partial)
-                raise
+            if not path.exists():
+                _write_whole(path, value)
 
     return AtomicFileCache(str(folder), max_size=-1)
+
+
+# --------------------------------------------------------------------------
+# traced programs kept across processes (jax.export)
+
+EXPORTED = "exported"
+"""Sub-folder of the cache folder holding serialised traced programs (``*.jaxexport``)."""
+
+
+def exported(name, fn, args, out_tree, key, folder):
+    """``fn`` as a ``jax.export`` of its jit for ``args``' shapes, loaded from ``folder`` if a process saved it.
+
+    The persistent cache stores XLA's executables, but every process still
+    traces and lowers a program before it can look one up: for the pickup
+    case's NUTS loop that is about 4 s of a 6.5 s warm start (issue 12). An
+    exported program is already traced and lowered, so a later process only
+    deserialises it (milliseconds) and finds its executable in the cache.
+    The program takes and returns flat lists of arrays (``args`` flattened;
+    ``out_tree`` is the structure of ``fn``'s result, which the caller
+    knows without tracing ``fn``), so no pytree type needs registering.
+    Its file name is a sha256 of ``key`` (what the program depends on beyond
+    the package: the caller's shape), the package's own Python sources, the
+    versions of jax, jaxlib and numpyro and ``args``' tree and shapes, so an
+    edited package or another library version never loads a stale program.
+    Each file is renamed into place whole. Returns a function of ``*args``,
+    or None where serialisation is unavailable (the ``flatbuffers``
+    package): then the caller jits ``fn`` itself.
+    """
+    import hashlib
+    import importlib
+
+    import jax
+
+    try:
+        importlib.import_module("jax._src.export.serialization")  # raises ImportError without flatbuffers
+    except ImportError:
+        return None
+    leaves, in_tree = jax.tree.flatten(args)
+    digest = hashlib.sha256()
+    for part in (name, repr(key), _source_hash(), _versions(), str(in_tree), str(out_tree),
+                 jax.config.jax_enable_x64, [(jax.numpy.shape(x), str(jax.numpy.result_type(x))) for x in leaves]):
+        digest.update(repr(part).encode() + b"\0")
+    path = Path(folder) / EXPORTED / f"{name}-{digest.hexdigest()[:32]}.jaxexport"
+    try:
+        program = jax.export.deserialize(bytearray(path.read_bytes()))
+    except Exception:  # absent (FileNotFoundError) or unreadable: export afresh, replacing it
+        def flat(*xs):
+            return jax.tree.leaves(fn(*jax.tree.unflatten(in_tree, xs)))
+
+        program = jax.export.export(jax.jit(flat))(*leaves)
+        _write_whole(path, program.serialize())
+    return lambda *a: jax.tree.unflatten(out_tree, program.call(*jax.tree.leaves(a)))
+
+
+def _write_whole(path, data):
+    """``data`` (bytes) to ``path`` through a temporary file renamed into place.
+
+    Not _io.write_atomic: bytes, no fsync per entry (a lost entry is only compiled again; a cold suite
+    writes thousands), and the umask's permissions, as JAX's own entries have. A name of its own per
+    writer; the prefix keeps a killed writer's leftover out of the cache's "*-cache" names.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.parent / f".partial-{os.getpid()}-{uuid.uuid4().hex}"
+    try:
+        with open(partial, "xb") as f:
+            f.write(data)
+        os.replace(partial, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(partial)
+        raise
+
+
+def _source_hash():
+    """sha256 of this package's Python sources (names and bytes), computed once per process."""
+    global _SOURCE_HASH
+    if _SOURCE_HASH is None:
+        import hashlib
+
+        root = Path(__file__).parent
+        digest = hashlib.sha256()
+        for p in sorted(root.rglob("*.py")):
+            digest.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+        _SOURCE_HASH = digest.hexdigest()
+    return _SOURCE_HASH
+
+
+_SOURCE_HASH = None
+
+
+def _versions():
+    from importlib.metadata import version
+
+    return tuple(version(p) for p in ("jax", "jaxlib", "numpyro"))

@@ -701,7 +701,7 @@ def build_mcmc(case, components, *, progress=True):
     from numpyro.infer import MCMC, NUTS, init_to_uniform
 
     numpyro.enable_x64()
-    enable_compilation_cache()
+    folder = enable_compilation_cache()
     shape = case_shape(case, components)
     mcmc = _SAMPLERS.get(shape)
     if mcmc is None:
@@ -721,6 +721,7 @@ def build_mcmc(case, components, *, progress=True):
         mcmc = MCMC(kernel, num_warmup=warmup, num_samples=draws, num_chains=chains,
                     chain_method=chain_method, progress_bar=False, jit_model_args=True)
         mcmc.compiled = False
+        mcmc.shape, mcmc.cache_folder = shape, folder  # run_compiled_loop keeps its loop under these
         _SAMPLERS[shape] = mcmc
     mcmc.show_progress = progress
     return mcmc
@@ -812,8 +813,7 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
     state = kernel.init(keys, mcmc.num_warmup, init_params, model_args=(data,), model_kwargs={})
     if step is None:  # numpyro's init vmaps its kernel over the chains; kept from the first run
         mcmc.vectorized_step = step = kernel._sample_fn
-        mcmc.compiled_loop = jax.jit(functools.partial(_warmup_and_draws, step, kernel.postprocess_fn,
-                                                       mcmc.num_warmup, mcmc.num_samples))
+        mcmc.compiled_loop = _loop_program(mcmc, step, state, data)
     else:  # each init wraps the kernel in one more vmap; the loop keeps the first one
         kernel._sample_fn = step
     states, last = mcmc.compiled_loop(state, data)
@@ -824,6 +824,26 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
     if show_progress:
         print(f"sampled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     mcmc.compiled = True
+
+
+def _loop_program(mcmc, step, state, data):
+    """The sampler's compiled loop: a saved ``jax.export`` where one can be kept (_jaxcache.exported), else a jit.
+
+    The saved program is keyed by the case shape; a user's effect file is
+    traced into it but is not part of the package, so shapes with one are
+    jitted in every process instead.
+    """
+    from .effects import BUILTIN
+
+    fn = functools.partial(_warmup_and_draws, step, mcmc.sampler.postprocess_fn, mcmc.num_warmup, mcmc.num_samples)
+    shape = getattr(mcmc, "shape", None)
+    program = None
+    if shape is not None and all(name in BUILTIN for name in shape.effects):
+        # The result's structure without tracing the loop: the constrained draws' (one model evaluation).
+        z = jax.eval_shape(jax.vmap(mcmc.sampler.postprocess_fn((data,), {})), state.z)
+        out_tree = jax.tree.structure(((z,) + tuple(getattr(state, f) for f in SAMPLE_FIELDS[1:]), state))
+        program = _jaxcache.exported("nuts-loop", fn, (state, data), out_tree, shape, mcmc.cache_folder)
+    return program or jax.jit(fn)
 
 
 def _warmup_and_draws(step, postprocess_fn, num_warmup, num_samples, state, data):
