@@ -98,6 +98,14 @@ def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
                 np.testing.assert_allclose(np.asarray(mine[site]), np.asarray(ref[site]), rtol=1e-12, atol=1e-300,
                                            err_msg=f"case {i}: {site}")
     assert loops[0] is loops[1]  # the further case ran the first one's compiled loop
+    # to_datatree skips arviz's dims inference (the model has no plates): the same dims and values as with it.
+    import arviz as az
+
+    inferred, ours = az.from_numpyro(shared), inference.to_datatree(shared, further, comps)
+    assert ours["sample_stats"].to_dataset().equals(inferred["sample_stats"].to_dataset())
+    post, full = ours["posterior"].to_dataset(), inferred["posterior"].to_dataset()
+    kept = [v for v in post.data_vars if v != "group"]
+    assert kept and all(post[v].equals(full[v]) for v in kept)
 
 
 def test_draws_do_not_depend_on_the_ci_environment():

@@ -1117,7 +1117,9 @@ def to_datatree(mcmc, case, components):
     s = case.sampler
     names = evidence_labels(case)
     post = mcmc.get_samples(group_by_chain=True)
-    dt = az.from_numpyro(mcmc)
+    # No dims to infer: the model has no plates, so arviz's inference (it traces the model: 1.1 s of a
+    # first case in a process) names every dimension as it does without it (checked equal).
+    dt = az.from_numpyro(mcmc, dims={}, pred_dims={})
     # Per-group internals stay out of the posterior group; what they say is
     # carried by the predictive and log-likelihood groups built below.
     internal = [k for k in ("pred", "log_lik", "group_log_weight") if k in dt["posterior"]]
