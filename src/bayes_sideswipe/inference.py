@@ -793,9 +793,12 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
     own chain start runs as in ``MCMC.run`` (eagerly: jitted, it gives other
     bits), then one jitted loop, kept on the sampler, applies numpyro's
     vectorized NUTS kernel ``num_warmup`` times and then collects
-    ``num_samples`` states. The draws are ``MCMC.run``'s bit for bit
-    (tests/test_reconstruct.py); the results are stored where ``MCMC.run``
-    stores them, so ``get_samples`` and arviz's ``from_numpyro`` read them as usual.
+    ``num_samples`` states (saved across processes by :func:`_loop_program`).
+    The chains (latent draws, energies, steps, divergences) are
+    ``MCMC.run``'s bit for bit, deterministic sites to 1e-12
+    (tests/test_reconstruct.py). The results are stored where ``MCMC.run``
+    stores them (private attributes: numpyro has no setter), so ``get_samples``
+    and arviz's ``from_numpyro`` read them as usual.
     """
     import sys
     import time
