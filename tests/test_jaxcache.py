@@ -82,9 +82,13 @@ def test_an_exported_program_is_saved_once_and_found_by_its_key(tmp_path, monkey
     # Another key, other argument shapes, or other package sources: another program, never the saved one.
     _jaxcache.exported("t", fn, args, out_tree, ("shape", 2), tmp_path)
     _jaxcache.exported("t", fn, *_program_args(4)[1:], ("shape", 1), tmp_path)
-    monkeypatch.setattr(_jaxcache, "_SOURCE_HASH", "an edited package")
-    _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
-    assert len(list((tmp_path / _jaxcache.EXPORTED).iterdir())) == 4
+    with monkeypatch.context() as m:
+        m.setattr(_jaxcache, "_SOURCE_HASH", "an edited package")
+        _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
+    with monkeypatch.context() as m:  # a program is lowered for one platform: another backend, another file
+        m.setattr(jax, "default_backend", lambda: "gpu")
+        _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
+    assert len(list((tmp_path / _jaxcache.EXPORTED).iterdir())) == 5
     # A damaged file is exported afresh and replaced.
     monkeypatch.undo()
     saved.write_bytes(b"not a program" * 10)

@@ -80,8 +80,9 @@ def exported(name, fn, args, out_tree, key, folder):
     knows without tracing ``fn``), so no pytree type needs registering.
     Its file name is a sha256 of ``key`` (what the program depends on beyond
     the package: the caller's shape), the package's own Python sources, the
-    versions of jax, jaxlib and numpyro and ``args``' tree and shapes, so an
-    edited package or another library version never loads a stale program.
+    versions of jax, jaxlib and numpyro, the backend (a program is lowered for
+    one platform) and ``args``' tree and shapes, so an edited package, another
+    library version or a GPU install sharing the folder never loads a stale one.
     Each file is renamed into place whole. Returns a function of ``*args``,
     or None where serialisation is unavailable (the ``flatbuffers``
     package): then the caller jits ``fn`` itself.
@@ -97,7 +98,7 @@ def exported(name, fn, args, out_tree, key, folder):
         return None
     leaves, in_tree = jax.tree.flatten(args)
     digest = hashlib.sha256()
-    for part in (name, repr(key), _source_hash(), _versions(), str(in_tree), str(out_tree),
+    for part in (name, repr(key), _source_hash(), _versions(), jax.default_backend(), str(in_tree), str(out_tree),
                  jax.config.jax_enable_x64, [(jax.numpy.shape(x), str(jax.numpy.result_type(x))) for x in leaves]):
         digest.update(repr(part).encode() + b"\0")
     path = Path(folder) / EXPORTED / f"{name}-{digest.hexdigest()[:32]}.jaxexport"
