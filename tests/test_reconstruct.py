@@ -51,7 +51,7 @@ def test_same_case_and_seed_give_identical_numbers():
     assert not np.array_equal(np.asarray(a["speed_fusion"]), np.asarray(c["speed_fusion"]))
 
 
-def test_compiled_loop_and_start_draw_what_numpyros_run_draws():
+def test_compiled_loop_draws_what_numpyros_run_draws():
     """run_nuts samples with its own loop, compiled once per sampler and saved as a jax.export program (issue 12:
     a further case of a shape no longer traces, lowers and loads its sampler again; a later process does not
     trace it). Its chains must be numpyro's MCMC.run chains bit for bit, for the first case of a fresh sampler

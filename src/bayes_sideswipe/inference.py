@@ -14,6 +14,7 @@ Also here: the paper's least-squares point estimate for the same case
 ("Example Reconstruction", Eq. 7), so both can be printed side by side.
 """
 
+import contextlib
 import functools
 import math
 import re
@@ -727,8 +728,30 @@ def build_mcmc(case, components, *, progress=True):
     return mcmc
 
 
-COMPILING = ("compiling the sampler for this case shape (once per shape and process; "
-             "the persistent cache shortens later runs) ...")
+@contextlib.contextmanager
+def _progress_lines(mcmc, show_progress, lines):
+    """Around a run: "compiling ..." on a sampler's first run, and with ``lines`` a line before and one after.
+
+    ``lines`` is for runs without numpyro's bar (build_mcmc's samplers); the
+    sampler is marked compiled afterwards.
+    """
+    import sys
+    import time
+
+    def say(text):
+        print(text, file=sys.stderr, flush=True)
+
+    if show_progress and not getattr(mcmc, "compiled", True):
+        say("compiling the sampler for this case shape (once per shape and process; "
+            "the persistent cache shortens later runs) ...")
+    lines = lines and show_progress
+    if lines:
+        say(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...")
+    t0 = time.perf_counter()
+    yield
+    if lines:
+        say(f"sampled in {time.perf_counter() - t0:.1f} s")
+    mcmc.compiled = True
 
 
 def run_mcmc(mcmc, *args, show_progress=True, phase="run", **kwargs):
@@ -738,24 +761,11 @@ def run_mcmc(mcmc, *args, show_progress=True, phase="run", **kwargs):
     the progress-bar code path, and hence the draws, stay the same either way.
     A sampler without a bar (build_mcmc's) gets a line before and after instead.
     """
-    import contextlib
     import os
-    import sys
-    import time
 
-    if show_progress and not getattr(mcmc, "compiled", True):
-        print(COMPILING, file=sys.stderr, flush=True)
-    barless = show_progress and not mcmc.progress_bar
-    if barless:  # a sampler built without numpyro's bar (build_mcmc): one line before, one after
-        print(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...",
-              file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
-    with open(os.devnull, "w") as sink, (contextlib.nullcontext() if show_progress
-                                         else contextlib.redirect_stderr(sink)):
+    with _progress_lines(mcmc, show_progress, lines=not mcmc.progress_bar), open(os.devnull, "w") as sink, \
+            (contextlib.nullcontext() if show_progress else contextlib.redirect_stderr(sink)):
         getattr(mcmc, phase)(*args, **kwargs)
-    if barless:
-        print(f"sampled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-    mcmc.compiled = True
 
 
 def run_nuts(case, components, *, progress=True, mcmc=None):
@@ -800,33 +810,22 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
     stores them (private attributes: numpyro has no setter), so ``get_samples``
     and arviz's ``from_numpyro`` read them as usual.
     """
-    import sys
-    import time
-
     kernel = mcmc.sampler
-    if show_progress and not getattr(mcmc, "compiled", True):
-        print(COMPILING, file=sys.stderr, flush=True)
-    if show_progress:
-        print(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...",
-              file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
-    init_params = jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)), init_params)
-    keys = jax.random.split(rng_key, mcmc.num_chains)  # as MCMC.run
-    step = getattr(mcmc, "vectorized_step", None)
-    state = kernel.init(keys, mcmc.num_warmup, init_params, model_args=(data,), model_kwargs={})
-    if step is None:  # numpyro's init vmaps its kernel over the chains; kept from the first run
-        mcmc.vectorized_step = step = kernel._sample_fn
-        mcmc.compiled_loop = _loop_program(mcmc, step, state, data)
-    else:  # each init wraps the kernel in one more vmap; the loop keeps the first one
-        kernel._sample_fn = step
-    states, last = mcmc.compiled_loop(state, data)
-    mcmc._args, mcmc._kwargs = (data,), {}
-    mcmc._states = {f: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), v)  # (chain, draw, ...) as MCMC.run
-                    for f, v in zip(SAMPLE_FIELDS, states)}
-    mcmc._states_flat, mcmc._last_state = None, last
-    if show_progress:
-        print(f"sampled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-    mcmc.compiled = True
+    with _progress_lines(mcmc, show_progress, lines=True):
+        init_params = jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)), init_params)
+        keys = jax.random.split(rng_key, mcmc.num_chains)  # as MCMC.run
+        step = getattr(mcmc, "vectorized_step", None)
+        state = kernel.init(keys, mcmc.num_warmup, init_params, model_args=(data,), model_kwargs={})
+        if step is None:  # numpyro's init vmaps its kernel over the chains; kept from the first run
+            mcmc.vectorized_step = step = kernel._sample_fn
+            mcmc.compiled_loop = _loop_program(mcmc, step, state, data)
+        else:  # each init wraps the kernel in one more vmap; the loop keeps the first one
+            kernel._sample_fn = step
+        states, last = mcmc.compiled_loop(state, data)
+        mcmc._args, mcmc._kwargs = (data,), {}
+        mcmc._states = {f: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), v)  # (chain, draw, ...) as MCMC.run
+                        for f, v in zip(SAMPLE_FIELDS, states)}
+        mcmc._states_flat, mcmc._last_state = None, last
 
 
 def _loop_program(mcmc, step, state, data):
