@@ -170,5 +170,5 @@ def test_rows_with_fitted_parameters_only_are_skipped_by_the_check():
     both = validate_records(pd.concat([records, extra], ignore_index=True), source="mixed")
     arrays = I.records_to_arrays(both)
     assert arrays["skipped"] == ["FIT1"] and len(arrays["test_id"]) == 3 and arrays["obs"].shape[0] == 3
-    with pytest.raises(RecordError, match="no barrier test carries a measurement"):
+    with pytest.raises(RecordError, match="no test carries a measurement"):
         I.records_to_arrays(validate_records(extra, source="only"))

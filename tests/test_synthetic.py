@@ -39,3 +39,21 @@ def test_model_mode_keeps_its_assumptions_and_is_reproducible():
     assert ta["nuisance"] == "model" and set(ta["sigma_scale"].values()) == {1.0}
     with pytest.raises(InputError, match="nuisance 'other'"):
         synthetic.generate(5, nuisance="other")
+
+
+def test_mixed_level_is_the_full_database_seen_by_fewer_instruments(off):
+    """Issue 11's independent databases: video and a measured phi on every test, 3 % load cells on most."""
+    full, truth = off
+    mixed, mixed_truth = synthetic.generate(40, level="mixed", seed=3, nuisance="off")
+    # The same tests and noise draws as "full" with the same seed: only the instruments differ.
+    assert mixed_truth["tests"].equals(truth["tests"])
+    for col in ("vx_post", "vy_post", "omega_post", "phi", "sigma_phi", "mass", "d", "gamma"):
+        assert np.array_equal(mixed[col].to_numpy(), full[col].to_numpy()), col
+    for c in ("gyro_omega", "accel_dvx"):  # no yaw-rate sensor, no accelerometer
+        assert c not in mixed or mixed[c].isna().all(), c
+    cells = mixed.impulse_x.notna().to_numpy()
+    assert 24 <= cells.sum() <= 38 and not cells.all()  # most, not all (80 % expected)
+    # Three times the full level's load-cell sigma, about the same impulse.
+    ratio = mixed.sigma_impulse[cells].to_numpy() / full.sigma_impulse[cells].to_numpy()
+    assert np.allclose(ratio, 3.0)
+    assert mixed_truth["phi_prior_sd"] == 0.0  # phi is measured

@@ -3,9 +3,11 @@
 The test-level model (one set of latent parameters per barrier test, drawn
 from the group priors of :mod:`bayes_sideswipe.priors`; effect parameters
 shared by all tests) is fitted with NUTS to whatever each record carries
-(:mod:`bayes_sideswipe.instruments`). Then, for each test and channel:
-measured value, posterior-predictive interval, standardised residual,
-posterior-predictive p-value and LOO-PIT (PSIS, leaving one *test* out).
+(:mod:`bayes_sideswipe.instruments`). A vehicle-to-vehicle test is two rows,
+one per vehicle, with their own phi, k and d and the test's e and mu/mu0
+(vehicle a's row carries them; see :func:`predictions`). Then, for each test
+and channel: measured value, posterior-predictive interval, standardised
+residual, posterior-predictive p-value and LOO-PIT (PSIS, leaving one *test* out).
 
 Which effect is missing (:func:`score_tests`): for each candidate effect, a
 score (Lagrange-multiplier) test by autodiff at the effect's null value, with
@@ -115,6 +117,9 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         "phi_nom": arrays["phi"], "phi_sd": phi_sd,
         # A measured d (sigma_d given) is latent around its measurement; otherwise the record's d is used.
         "d_nom": arrays["d"], "d_sd": np.nan_to_num(arrays["sigma_d"]),
+        # Rows (vehicle a, vehicle b) of each vehicle-to-vehicle test, after the barrier rows; its shape is
+        # static under jit, so it also tells the compiled functions how many pairs there are.
+        "pairs": pair_index(len(arrays["test_id"]), arrays["n_pairs"]),
     }
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
     return model_data, meta
@@ -124,17 +129,52 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
 # model
 
 
+def pair_index(n_rows, n_pairs):
+    """(n_pairs, 2) row indices of the vehicle-to-vehicle tests' vehicles a and b: the last ``2 n_pairs`` rows."""
+    return np.arange(n_rows - 2 * n_pairs, n_rows).reshape(n_pairs, 2)
+
+
+def n_pairs(data):
+    """How many vehicle-to-vehicle tests ``data`` has (static under jit: an array shape)."""
+    return data["pairs"].shape[0] if "pairs" in data else 0
+
+
+def share_pairs(x, pairs):
+    """Per-row values (last axis) with each pair's vehicle-b row replaced by its vehicle-a row's: e and
+    mu/mu0 belong to the test, and vehicle a's row carries them (the b row's sites are prior-only)."""
+    if not len(pairs):
+        return x
+    x = np.array(x, copy=True)
+    x[..., pairs[:, 1]] = x[..., pairs[:, 0]]
+    return x
+
+
 def _unpack(effects, flat):
     return tuple({p.name: flat[f"{x.name}.{p.name}"] for p in x.params} for x in effects)
 
 
-def predictions(phys, e, mu_frac, phi, k, d, effects, effect_params):
-    """(n_tests, n_channels) predictions; vmapped :func:`instruments.predict_vector` with the tests' ``d``."""
+def predictions(phys, e, mu_frac, phi, k, d, effects, effect_params, n_pairs=0):
+    """(n_rows, n_channels) predictions; vmapped :func:`instruments.predict_vector` with the rows' ``d``.
+
+    The last ``2 n_pairs`` rows are vehicle-to-vehicle tests (vehicle a, b):
+    :func:`instruments.predict_pair_vector` with vehicle a's row's e and
+    mu/mu0 for both. ``n_pairs`` is static (``data["pairs"].shape[0]``).
+    """
     import jax
+    import jax.numpy as jnp
 
     f = functools.partial(I.predict_vector, effects=effects)
-    return jax.vmap(lambda t, a, b, c, kk, dd: f(dict(t, d=dd), a, b, c, kk, effect_params=effect_params))(
-        phys, e, mu_frac, phi, k, d)
+    barrier = jax.vmap(lambda t, a, b, c, kk, dd: f(dict(t, d=dd), a, b, c, kk, effect_params=effect_params))
+    if not n_pairs:
+        return barrier(phys, e, mu_frac, phi, k, d)
+    nb = e.shape[0] - 2 * n_pairs
+    head = jax.tree_util.tree_map(lambda x: x[:nb], (phys, e, mu_frac, phi, k, d))
+    a, b = (jax.tree_util.tree_map(lambda x: x[nb + j::2], (phys, phi, k, d)) for j in (0, 1))
+    g = functools.partial(I.predict_pair_vector, effects=effects)
+    pair = jax.vmap(lambda ta, tb, ee, mm, pa, pb, ka, kb, da, db: g(dict(ta, d=da), dict(tb, d=db), ee, mm, pa, pb,
+                                                                     ka, kb, effect_params=effect_params))
+    both = pair(a[0], b[0], e[nb::2], mu_frac[nb::2], a[1], b[1], a[2], b[2], a[3], b[3])  # (n_pairs, 2, C)
+    return jnp.concatenate([barrier(*head), both.reshape(2 * n_pairs, -1)])
 
 
 def local_params(z_phi, phi_nom, phi_sd):
@@ -149,9 +189,10 @@ def sideswipe_used(samples, data):
 
 
 def mu_used(samples, data):
-    """The mu/mu0 each test uses (flat draws): its ``mu_frac`` if sideswipe, ``1 - 0.03 u`` if not."""
+    """The mu/mu0 each test uses (flat draws): its ``mu_frac`` if sideswipe, ``1 - 0.03 u`` if not (a
+    vehicle-to-vehicle test's vehicle-b row: vehicle a's)."""
     ns = 1.0 - (1.0 - MU_NS_LOW) * samples["mu_ns_u"] if "mu_ns_u" in samples else 1.0
-    return np.where(sideswipe_used(samples, data), samples["mu_frac"], ns)
+    return share_pairs(np.where(sideswipe_used(samples, data), samples["mu_frac"], ns), data.get("pairs", ()))
 
 
 def p_sideswipe(fit_, data, test_ids):
@@ -219,7 +260,7 @@ def _loglik_fn(effects, mixture):
 
     def f(data, e, mu, mu_ns, phi, k, d, flat):
         def loglik(mu_frac):  # per test
-            pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat))
+            pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat), n_pairs(data))
             return jnp.sum(data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"]), -1)
 
         if not mixture:
@@ -258,7 +299,12 @@ def _learned_population(data, mu, u):
     logit_m = numpyro.sample("pop_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD))
     log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
-    return _population_density_fn()(data["open_group"], data["sideswipe"], logit_m, log_c, log_b, mu, u)
+    og, ss = data["open_group"], data["sideswipe"]
+    if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
+        n = mu.shape[0]
+        keep = np.setdiff1d(np.arange(n), np.arange(n - 2 * n_pairs(data) + 1, n, 2))
+        og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
+    return _population_density_fn()(og, ss, logit_m, log_c, log_b, mu, u)
 
 
 @functools.lru_cache(maxsize=1)
@@ -295,13 +341,14 @@ def population_ab(samples, data):
 _SAMPLERS = {}
 
 
-def _sampler(effects, settings, n, mixture=False):
-    """One compiled NUTS per (effect set, settings, size, mixture): databases of the same size reuse it."""
+def _sampler(effects, settings, n, mixture=False, pairs=0):
+    """One compiled NUTS per (effect set, settings, size, mixture, vehicle-to-vehicle tests): databases of the
+    same size reuse it."""
     from numpyro.infer import MCMC, NUTS
 
     # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population, mixture, CONFIRM_THINNING)
+           settings.population, mixture, CONFIRM_THINNING, pairs)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
@@ -373,7 +420,7 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
     enable_compilation_cache()
     n = data["obs"].shape[0]
     mixture = bool(np.any(data["open_group"]))
-    mcmc = _sampler(effects, settings, n, mixture)
+    mcmc = _sampler(effects, settings, n, mixture, n_pairs(data))
     run_nuts(mcmc, data, effects, settings, progress)
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     if mixture:  # each draw's group of an open-group test, from its conditional posterior
@@ -420,7 +467,8 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
         run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=extra_fields)
         return
     with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
-        init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects))
+        init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects),
+                                         data.get("pairs"))
         # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
         mcmc.sampler._inverse_mass_matrix = mass
         key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
@@ -464,10 +512,10 @@ def _pilot_mass(z, laplace):
 def _predict_draws(effects):
     import jax
 
-    def one(phys, e, mu, phi, k, d, flat):
-        return predictions(phys, e, mu, phi, k, d, effects, _unpack(effects, flat))
+    def one(phys, e, mu, phi, k, d, flat, pairs):
+        return predictions(phys, e, mu, phi, k, d, effects, _unpack(effects, flat), pairs.shape[0])
 
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, 0, 0)))
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, 0, 0, None)))
 
 
 def criticise(data, effects, samples, diverging=0):
@@ -481,7 +529,8 @@ def criticise(data, effects, samples, diverging=0):
     d = local_params(flat["d_z"], data["d_nom"][None], data["d_sd"][None])
     eff = {f"{x.name}.{p.name}": flat[f"{x.name}.{p.name}"] for x in effects for p in x.params}
     mu = mu_used(flat, data)
-    pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff))
+    pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff,
+                                                     data.get("pairs", np.zeros((0, 2), int))))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
     zs = (obs[None] - pred) / sigma[None]
     ll_c = np.where(mask[None], -0.5 * zs**2 - np.log(sigma[None]) - 0.5 * math.log(2 * math.pi), 0.0)
@@ -601,7 +650,8 @@ def _point(fit_, data):
     s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in fit_.samples.items()}
     phi = local_params(s["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
     d = local_params(s["d_z"], data["d_nom"][None], data["d_sd"][None])
-    theta = np.stack([np.median(s["e"], 0), np.median(mu_used(s, data), 0), np.median(phi, 0),
+    theta = np.stack([share_pairs(np.median(s["e"], 0), data.get("pairs", ())), np.median(mu_used(s, data), 0),
+                      np.median(phi, 0),
                       np.median(s["k"], 0),
                       np.median(d, 0)], -1)
     current = {f"{x.name}.{p.name}": float(np.median(s[f"{x.name}.{p.name}"])) for x in fit_.effects for p in x.params}
@@ -629,8 +679,13 @@ def _prior_precision(data, samples):
 
 
 @functools.lru_cache(maxsize=64)
-def _jacobian_fn(base_effects, candidate):
-    """jit-compiled (residual, J_theta, J_beta) of one candidate (cached: reused across databases)."""
+def _jacobian_fn(base_effects, candidate, pairs=False):
+    """jit-compiled (prediction, J_theta, J_beta) of one candidate (cached: reused across databases).
+
+    Per barrier row: (C,), (C, 5), (C, q). With ``pairs``, per vehicle-to-vehicle
+    test instead: (2, C), (2, C, 2, 5) (both vehicles' channels on both rows'
+    parameters), (2, C, q).
+    """
     import jax
 
     effects = tuple(base_effects) + (candidate,)
@@ -640,30 +695,60 @@ def _jacobian_fn(base_effects, candidate):
         p = dict(zip(names, beta))
         return I.predict_vector(dict(phys, d=th[4]), th[0], th[1], th[2], th[3], effects, tuple(base_params) + (p,))
 
+    def g(th, beta, phys, base_params):  # th (2, 5) and phys of vehicles a, b; the test's e, mu/mu0 are a's
+        p = dict(zip(names, beta))
+        ta, tb = (jax.tree_util.tree_map(lambda x: x[j], phys) for j in (0, 1))
+        return I.predict_pair_vector(dict(ta, d=th[0, 4]), dict(tb, d=th[1, 4]), th[0, 0], th[0, 1], th[0, 2], th[1, 2],
+                                     th[0, 3], th[1, 3], effects, tuple(base_params) + (p,))
+
+    h = g if pairs else f
     ax = (0, None, 0, None)
-    return jax.jit(lambda th, beta, phys, bp: (jax.vmap(f, in_axes=ax)(th, beta, phys, bp),
-                                               jax.vmap(jax.jacfwd(f, argnums=0), in_axes=ax)(th, beta, phys, bp),
-                                               jax.vmap(jax.jacfwd(f, argnums=1), in_axes=ax)(th, beta, phys, bp)))
+    return jax.jit(lambda th, beta, phys, bp: (jax.vmap(h, in_axes=ax)(th, beta, phys, bp),
+                                               jax.vmap(jax.jacfwd(h, argnums=0), in_axes=ax)(th, beta, phys, bp),
+                                               jax.vmap(jax.jacfwd(h, argnums=1), in_axes=ax)(th, beta, phys, bp)))
 
 
 def _jacobians(data, base_effects, current, candidate, theta):
-    """Standardised residuals r (n, C), J_theta (n, C, 5) and J_beta (n, C, q) at the candidate's null."""
+    """Standardised residuals r (n, C), the blocks of J_theta and J_beta (n, C, q) at the candidate's null.
+
+    A block is ``(rows, J)``: the rows whose parameters interact (one barrier
+    test's row; a vehicle-to-vehicle test's two) and their J_theta, (rows x C,
+    rows x 5).
+    """
+    import jax
     import jax.numpy as jnp
 
     null = jnp.asarray([p.null for p in candidate.params], dtype=jnp.float64)
     base_params = _unpack(base_effects, {k: jnp.asarray(v) for k, v in current.items()})
-    pred, jt, jb = _jacobian_fn(tuple(base_effects), candidate)(jnp.asarray(theta), null, data["phys"], base_params)
+    theta = jnp.asarray(theta)
+    n_p = n_pairs(data)
+    nb = theta.shape[0] - 2 * n_p
+    head = jax.tree_util.tree_map(lambda x: x[:nb], data["phys"])
+    pred, jt, jb = (np.asarray(x) for x in
+                    _jacobian_fn(tuple(base_effects), candidate)(theta[:nb], null, head, base_params))
+    blocks = [([i], jt[i]) for i in range(nb)]
+    if n_p:
+        paired = jax.tree_util.tree_map(lambda x: x[nb:].reshape((n_p, 2) + x.shape[1:]), data["phys"])
+        pp, pt, pb = (np.asarray(x) for x in _jacobian_fn(tuple(base_effects), candidate, True)(
+            theta[nb:].reshape(n_p, 2, 5), null, paired, base_params))
+        C = pp.shape[-1]
+        pred = np.concatenate([pred, pp.reshape(2 * n_p, C)])
+        jb = np.concatenate([jb, pb.reshape(2 * n_p, C, -1)])
+        blocks += [([nb + 2 * j, nb + 2 * j + 1], pt[j].reshape(2 * C, 10)) for j in range(n_p)]
     scale = data["mask"] / data["sigma"]
-    r = (data["obs"] - np.asarray(pred)) * scale
-    return r, np.asarray(jt) * scale[..., None], np.asarray(jb) * scale[..., None]
+    r = (data["obs"] - pred) * scale
+    blocks = [(rows, J * scale[rows].reshape(-1)[:, None]) for rows, J in blocks]  # J's rows: (vehicle, channel)
+    return r, blocks, jb * scale[..., None]
 
 
-def _efficient(Jt, Jb, prec):
-    """Project J_beta off what each test's own parameters (with their prior) can mimic."""
+def _efficient(blocks, Jb, prec):
+    """Project J_beta off what each test's own parameters (with their prior) can mimic (``blocks``: see
+    :func:`_jacobians`)."""
     out = np.empty_like(Jb)
-    for i in range(Jt.shape[0]):
-        A = Jt[i].T @ Jt[i] + np.diag(prec[i])
-        out[i] = Jb[i] - Jt[i] @ np.linalg.solve(A, Jt[i].T @ Jb[i])
+    for rows, Jt in blocks:
+        jb = Jb[rows].reshape(-1, Jb.shape[-1])
+        A = Jt.T @ Jt + np.diag(prec[rows].reshape(-1))
+        out[rows] = (jb - Jt @ np.linalg.solve(A, Jt.T @ jb)).reshape(len(rows), Jb.shape[1], -1)
     return out
 
 
@@ -675,8 +760,8 @@ def score_tests(fit_, data, candidates):
     prec = _prior_precision(data, fit_.samples)
     rows = []
     for cand in candidates:
-        r, Jt, Jb = _jacobians(data, fit_.effects, current, cand, theta)
-        Je = _efficient(Jt, Jb, prec)
+        r, blocks, Jb = _jacobians(data, fit_.effects, current, cand, theta)
+        Je = _efficient(blocks, Jb, prec)
         # The efficient score: at the posterior median (not exactly the mode) r keeps a part the
         # tests' own parameters would absorb; projecting it out keeps that part out of the statistic.
         U = np.einsum("ncq,nc->q", Je, r)
@@ -937,6 +1022,14 @@ def history_row(label, fit_, meta):
             "loo_warnings": loo_warnings(fit_)}
 
 
+def tests_counted(n_rows, pairs):
+    """'40 barrier tests', or '12 barrier and 6 vehicle-to-vehicle tests (a row per vehicle)'."""
+    barrier = n_rows - 2 * pairs
+    if not pairs:
+        return f"{barrier} barrier tests"
+    return f"{barrier} barrier and {pairs} vehicle-to-vehicle tests (a row per vehicle)"
+
+
 def run_check(records, candidates, settings=Settings(), *, source="<tests>", progress=False, log=None):
     """Base fit, verdict, score ranking, confirming fits, forward selection; returns a JSON-ready report.
 
@@ -946,7 +1039,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     """
     log = log or (lambda *_: None)
     data, meta = prepare(records, settings, source=source)
-    log(f"fitting the base model on {len(meta['arrays']['test_id'])} tests")
+    log(f"fitting the base model on {tests_counted(len(meta['arrays']['test_id']), meta['arrays']['n_pairs'])}")
     current = fit(data, (), settings, progress=progress)
     base = current
     history = [history_row("base (rigid-body PIM)", current, meta)]
@@ -982,7 +1075,8 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     return {
         "source": source, "priors": meta["priors"], "settings": settings.__dict__,
         "instruments": dict(zip(("every_test", "some_tests"), I.present_instruments(meta["arrays"]))),
-        "tests": meta["arrays"]["test_id"], "skipped_tests": meta["arrays"]["skipped"], "base": verdict(base, meta),
+        "tests": meta["arrays"]["test_id"], "vehicle_to_vehicle_tests": meta["arrays"]["n_pairs"],
+        "skipped_tests": meta["arrays"]["skipped"], "base": verdict(base, meta),
         "base_diagnostics": diagnostics_problems(base), "final_model": [x.name for x in current.effects],
         "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current),
         "p_sideswipe": {"base": p_sideswipe(base, data, meta["arrays"]["test_id"]),

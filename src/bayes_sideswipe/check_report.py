@@ -67,9 +67,15 @@ def to_json(report):
 def format_check(report):
     """Terminal text: verdict, where the model fails, ranking, before -> after, identifiability."""
     b = report["base"]
-    lines = [f"Model check of {len(report['tests'])} barrier tests from {report['source']}  (priors {report['priors']})",
+    from .check import tests_counted
+
+    tests = tests_counted(len(report["tests"]), report.get("vehicle_to_vehicle_tests", 0))
+    lines = [f"Model check of {tests} from {report['source']}  (priors {report['priors']})",
              f"Instruments on every test: {', '.join(report['instruments']['every_test']) or 'none'}"
-             f"; on some: {', '.join(report['instruments']['some_tests']) or 'none'}"]
+             f"; on some: {', '.join(report['instruments']['some_tests']) or 'none'}"
+             + ("; load cells only ever on barrier tests (none between two vehicles)"
+                if report.get("vehicle_to_vehicle_tests") and "load_cells" in report["instruments"]["some_tests"]
+                else "")]
     if report.get("skipped_tests"):
         lines.append(f"Skipped (no measurement to check, e.g. fitted parameters only): {', '.join(report['skipped_tests'])}")
     problems = report["base_diagnostics"] + report["final_diagnostics"]

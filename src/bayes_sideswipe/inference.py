@@ -924,7 +924,7 @@ def _gaussian_starts(mode, hess, unravel, chains, seed):
     return init, jnp.asarray(cov)
 
 
-def laplace_start_items(mcmc, data, seed, n, dense=()):
+def laplace_start_items(mcmc, data, seed, n, dense=(), pairs=None):
     """:func:`laplace_start` for ``n`` items that interact only through shared sites (``check``'s tests, issue 12).
 
     A site of shape ``(n,)`` is per item; every other site is shared. The
@@ -936,9 +936,10 @@ def laplace_start_items(mcmc, data, seed, n, dense=()):
     Returns ``(init, inverse_mass)``, the latter a dict numpyro reads at a
     run's init: for each block of ``dense`` (site tuples, as ``dense_mass``)
     that block of the Laplace covariance, for the other sites its diagonal.
+    ``pairs``: (m, 2) items that also interact with each other (see :func:`item_hessian`).
     """
     best = laplace_mode(mcmc, data, seed, starts=1)
-    hess, index = item_hessian(mcmc, data, best.x, n)
+    hess, index = item_hessian(mcmc, data, best.x, n, pairs)
     init, cov = _gaussian_starts(best.x, hess, _laplace_functions(mcmc, data)[1], mcmc.num_chains, seed)
     cov = np.asarray(cov)
     inverse_mass = {}
@@ -951,27 +952,42 @@ def laplace_start_items(mcmc, data, seed, n, dense=()):
     return init, inverse_mass
 
 
-def item_hessian(mcmc, data, x, n):
+def item_hessian(mcmc, data, x, n, pairs=None):
     """``(hessian, index)`` of the potential at flat ``x`` for ``n`` items that interact only through shared sites.
 
     See :func:`laplace_start_items`; ``index``: site -> its positions in ``x`` (numpyro's sorted ravel order).
+    ``pairs``: (m, 2) item indices that also interact with each other (``check``'s vehicle-to-vehicle
+    tests): their second members are probed apart from the other items, so each probe still touches at
+    most one item of every interacting group.
     """
     dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
     positions = unravel(jnp.arange(dim, dtype=float))  # each site's positions in x, in the site's shape
     index = {k: np.asarray(v).astype(int).ravel() for k, v in positions.items()}
     items = [k for k in sorted(index) if np.shape(positions[k]) == (n,)]
     shared = np.setdiff1d(np.arange(dim), np.concatenate([index[k] for k in items]) if items else [])
-    probes = np.zeros((len(items) + len(shared), dim))
-    for r, k in enumerate(items):
-        probes[r, index[k]] = 1.0
-    probes[len(items) + np.arange(len(shared)), shared] = 1.0
+    pairs = np.zeros((0, 2), int) if pairs is None else np.asarray(pairs, int)
+    second = np.zeros(n, bool)
+    second[pairs[:, 1]] = True
+    partner = np.arange(n)
+    partner[pairs[:, 0]], partner[pairs[:, 1]] = pairs[:, 1], pairs[:, 0]
+    # Probe groups: every item but the pairs' second members, then (if any) those. Within a group no
+    # two items interact; an item outside a group meets it only through its partner.
+    groups = [~second] + ([second] if second.any() else [])
+    probes = np.zeros((len(items) * len(groups) + len(shared), dim))
+    for r, (g, k) in enumerate((g, k) for g in groups for k in items):
+        probes[r, index[k][g]] = 1.0
+    probes[len(items) * len(groups) + np.arange(len(shared)), shared] = 1.0
     hv = np.asarray(hvps(jnp.asarray(x), jnp.asarray(probes), data))
     hess = np.zeros((dim, dim))
-    for r, k in enumerate(items):  # item i's row of site q against site k: the probe's entry at (q, i)
+    for r, (g, k) in enumerate((g, k) for g in groups for k in items):
+        # item i's row of site q against site k of the group's item it meets (i itself, or its partner)
+        met = np.where(g, np.arange(n), partner)
+        touched = g | g[partner]
         for q in items:
-            hess[index[q], index[k]] = hv[r, index[q]]
-    hess[:, shared] = hv[len(items):].T  # a shared probe's product is that column exactly
-    hess[shared, :] = hv[len(items):]
+            hess[index[q][touched], index[k][met[touched]]] = hv[r, index[q][touched]]
+    rest = len(items) * len(groups)
+    hess[:, shared] = hv[rest:].T  # a shared probe's product is that column exactly
+    hess[shared, :] = hv[rest:]
     return hess, index
 
 

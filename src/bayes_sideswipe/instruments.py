@@ -5,7 +5,10 @@ the paper's video kinematics, load cells, a yaw-rate sensor, an onboard
 accelerometer and a measured impact centre. :func:`predict` maps one test's
 parameters to every *channel*; :func:`records_to_arrays` turns records into
 fixed-shape arrays with a 0/1 mask of the channels each test carries, so one
-compiled likelihood serves any mix of instrumentation.
+compiled likelihood serves any mix of instrumentation. A vehicle-to-vehicle
+test is two rows of those arrays, one per vehicle, each with its own channels
+(no load cells: there is no barrier to carry them); :func:`predict_pair` maps
+the pair's parameters to both.
 
 Channels, all in the vehicle's own pre-impact frame (x ahead, y left), SI:
 
@@ -29,6 +32,7 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 
 from . import geometry, pim
 from .errors import InputError, RecordError
@@ -96,6 +100,65 @@ def predict_vector(test, e, mu_frac, phi, k, effects=(), effect_params=()):
     return jnp.stack([ch[c] for c in CHANNELS])
 
 
+def _own_frame(v, heading):
+    """A global-frame vector in the frame of a vehicle heading ``heading`` (x ahead, y left)."""
+    c, s = jnp.cos(heading), jnp.sin(heading)
+    return jnp.stack([v[0] * c + v[1] * s, -v[0] * s + v[1] * c])
+
+
+def _vehicle_body(test, phi, k):
+    """One vehicle of a vehicle-to-vehicle test as a :class:`pim.Body` (global frame: the test's, in which
+    the record's ``heading`` is measured; the record's velocities are in the vehicle's own frame)."""
+    inertia = jnp.where(test["has_inertia"], test["inertia"], k**2 * test["mass"])
+    h = test["heading"]
+    c, s = jnp.cos(h), jnp.sin(h)
+    velocity = jnp.stack([test["v0"] * c - test["vy0"] * s, test["v0"] * s + test["vy0"] * c])
+    return pim.Body(test["mass"], inertia, velocity, test["omega0"], h, crush_line_d(test, phi), phi)
+
+
+def _vehicle_channels(test, change, impulse, phi):
+    """The channels of one vehicle of a pair, in its own pre-impact frame (``impulse``: on it, global)."""
+    h = test["heading"]
+    v, dv, p = _own_frame(change.velocity, h), _own_frame(change.delta_v, h), _own_frame(impulse, h)
+    w = change.delta_yaw_rate
+    return {"video_vx": v[0], "video_vy": v[1], "video_omega": change.yaw_rate, "gyro_omega": change.yaw_rate,
+            "impulse_x": p[0], "impulse_y": p[1], "phi_measured": phi,
+            "accel_dvx": dv[0] - w * test["accel_y"], "accel_dvy": dv[1] + w * test["accel_x"]}
+
+
+def predict_pair(test_a, test_b, e, mu_frac, phi_a, phi_b, k_a, k_b, effects=(), effect_params=()):
+    """Every channel of both vehicles of a vehicle-to-vehicle test: ``(channels_a, channels_b)``; pure.
+
+    One impact of two bodies (``e``, ``mu/mu0`` and the crush surface Γ of
+    vehicle a's row are the test's), each vehicle's channels in its own
+    pre-impact frame as in a barrier test. ``impulse_x/y`` is the contact
+    impulse on the vehicle (no instrument measures it between two cars). A
+    measurement-stage effect sees the vehicle whose channels it changes as
+    ``result.body1`` (the result's bodies swapped for vehicle b).
+    """
+    physical = [(x, p) for x, p in zip(effects, effect_params) if x.stage != "measurement"]
+    result = pim.impact(_vehicle_body(test_a, phi_a, k_a), _vehicle_body(test_b, phi_b, k_b),
+                        pim.Collision(e, test_a["gamma"], mu_frac=mu_frac),
+                        effects=tuple(x for x, _ in physical), effect_params=tuple(p for _, p in physical))
+    g = test_a["gamma"]
+    on_b = (result.normal_impulse * jnp.stack([jnp.cos(g), jnp.sin(g)])
+            + result.tangential_impulse * jnp.stack([jnp.sin(g), -jnp.cos(g)]))
+    ch_a = _vehicle_channels(test_a, result.body1, -on_b, phi_a)
+    ch_b = _vehicle_channels(test_b, result.body2, on_b, phi_b)
+    seen_from_b = result._replace(body1=result.body2, body2=result.body1)
+    for x, p in zip(effects, effect_params):
+        if x.stage == "measurement":
+            ch_a = x.apply(Measured(result, ch_a), p)
+            ch_b = x.apply(Measured(seen_from_b, ch_b), p)
+    return ch_a, ch_b
+
+
+def predict_pair_vector(test_a, test_b, e, mu_frac, phi_a, phi_b, k_a, k_b, effects=(), effect_params=()):
+    """:func:`predict_pair` as a (2, channels) array in :data:`CHANNELS` order."""
+    chs = predict_pair(test_a, test_b, e, mu_frac, phi_a, phi_b, k_a, k_b, effects, effect_params)
+    return jnp.stack([jnp.stack([ch[c] for c in CHANNELS]) for ch in chs])
+
+
 def crush_line_d(test, phi):
     """The test's d: Eq. A2 at ``phi`` where ``test["d_from_geometry"]``, else ``test["d"]`` (also for a
     hand-built test dict without the geometry keys)."""
@@ -134,17 +197,57 @@ def _col(df, name, default=np.nan):
     return np.asarray(df[name], dtype=float) if name in df else np.full(len(df), default)
 
 
-def records_to_arrays(df, *, source="<tests>"):
-    """Fixed-shape float64 arrays for the barrier tests of a records DataFrame (SI).
+def _pair_rows(df, source):
+    """The vehicle-to-vehicle rows of ``df``, two per test (a row of vehicle a, then b), tests in file order."""
+    veh = df[df["configuration"] == "vehicle"]
+    out, problems = [], []
+    for test_id, rows in veh.groupby("test_id", sort=False):
+        labels = [str(x) for x in rows["vehicle_label"]] if "vehicle_label" in rows else ["a"] * len(rows)
+        if len(rows) != 2:
+            problems.append(f"test {test_id}: {len(rows)} vehicle row(s) (labels {labels}); a vehicle-to-vehicle "
+                            "test needs exactly two, one per vehicle")
+            continue
+        rows = rows.iloc[np.argsort(labels, kind="stable")]
+        where = f"test {test_id} (vehicle-to-vehicle)"
+        for col in ("mass",):
+            if not np.isfinite(_col(rows, col)).all():
+                problems.append(f"{where}: column {col!r} is required for both vehicles (the impulse divides "
+                                "between them by their masses)")
+        gamma = _col(rows, "gamma")
+        if np.isfinite(gamma).all() and abs(gamma[0] - gamma[1]) > 1e-9:
+            problems.append(f"{where}: column 'gamma' differs between the vehicles ({gamma[0]:.6g} and "
+                            f"{gamma[1]:.6g} rad); the crush surface is common: give one value")
+        if np.isfinite(_col(rows, "impulse_x")).any() or np.isfinite(_col(rows, "impulse_y")).any():
+            problems.append(f"{where}: columns 'impulse_x'/'impulse_y' are barrier load cells; there is no barrier")
+        if rows["group"].isna().any() if "group" in rows else True:
+            problems.append(f"{where}: column 'group' is required for both vehicles (the per-test group "
+                            "mixture is built for barrier tests only)")
+        elif rows["group"].nunique() != 1:
+            problems.append(f"{where}: column 'group' differs between the vehicles; a test has one group")
+        out.append(rows)
+    if problems:
+        raise RecordError(f"{source}: " + f"\n{source}: ".join(problems))
+    return out
 
-    Returns a dict of arrays with a leading test axis; ``obs``, ``sigma`` and
-    ``mask`` have shape (n_tests, len(CHANNELS)). Missing video sigmas take
-    :data:`DEFAULT_VIDEO_SIGMA`. Tests without mass use unit mass (every
-    kinematic channel is then mass-free; load cells require the mass).
+
+def records_to_arrays(df, *, source="<tests>"):
+    """Fixed-shape float64 arrays for the barrier and vehicle-to-vehicle tests of a records DataFrame (SI).
+
+    Returns a dict of arrays with a leading *row* axis; ``obs``, ``sigma`` and
+    ``mask`` have shape (n_rows, len(CHANNELS)). A barrier test is one row;
+    a vehicle-to-vehicle test two (vehicle a, then b; ``test_id`` "ID/a",
+    "ID/b"), after every barrier row; ``n_pairs`` counts them. Missing video
+    sigmas take :data:`DEFAULT_VIDEO_SIGMA`. Barrier tests without mass use
+    unit mass (every kinematic channel is then mass-free; load cells require
+    the mass); both vehicles of a pair need their masses.
     """
-    rows = df[df["configuration"] == "barrier"].reset_index(drop=True)
+    pairs = _pair_rows(df, source)
+    n_barrier = int((df["configuration"] == "barrier").sum())
+    frames = [df[df["configuration"] == "barrier"]] + pairs
+    rows = pd.concat(frames).reset_index(drop=True) if pairs else frames[0].reset_index(drop=True)
     if len(rows) == 0:
-        raise RecordError(f"{source}: no barrier tests (configuration 'barrier'); the check models barrier tests")
+        raise RecordError(f"{source}: no barrier tests (configuration 'barrier') and no vehicle-to-vehicle tests "
+                          "(two 'vehicle' rows): nothing the check models")
     n = len(rows)
     d, gamma, d_from_geometry, (ow, ol, ap) = _crush_geometry(rows, source)
     for col, values in (("d", d), ("phi", _col(rows, "phi")), ("gamma", gamma)):
@@ -177,8 +280,11 @@ def records_to_arrays(df, *, source="<tests>"):
     put("phi_measured", np.where(np.isfinite(_col(rows, "sigma_phi")), _col(rows, "phi"), np.nan), _col(rows, "sigma_phi"))
     put("accel_dvx", _col(rows, "accel_dvx"), _col(rows, "sigma_accel_dv"))
     put("accel_dvy", _col(rows, "accel_dvy"), _col(rows, "sigma_accel_dv"))
+    pair_row = np.arange(n) >= n_barrier
+    labels = rows["vehicle_label"] if "vehicle_label" in rows else ["a"] * n
     out = {
-        "test_id": [str(t) for t in rows["test_id"]],
+        "test_id": [f"{t}/{lab}" if p else str(t) for t, lab, p in zip(rows["test_id"], labels, pair_row)],
+        "heading": np.nan_to_num(_col(rows, "heading")), "n_pairs": len(pairs),
         "v0": _col(rows, "v0"), "vy0": np.nan_to_num(_col(rows, "vy0")), "omega0": np.nan_to_num(_col(rows, "omega0")),
         "mass": np.where(has_mass, mass, 1.0),
         "inertia": np.where(np.isfinite(inertia) & has_mass, inertia, 1.0),
@@ -192,21 +298,25 @@ def records_to_arrays(df, *, source="<tests>"):
         "rows": rows,
     }
     keep = mask.any(axis=1)  # rows with fitted parameters only carry nothing to check
+    # A pair is kept whole when either vehicle carries a measurement (the other's then informs it).
+    both = keep[n_barrier:].reshape(-1, 2).any(axis=1)
+    keep[n_barrier:] = np.repeat(both, 2)
+    out["n_pairs"] = int(both.sum())
     out["skipped"] = [t for t, k in zip(out["test_id"], keep) if not k]
     if not keep.any():
-        raise RecordError(f"{source}: no barrier test carries a measurement the check can use "
+        raise RecordError(f"{source}: no test carries a measurement the check can use "
                           f"(expected at least one of {', '.join(CHANNELS)})")
     if not keep.all():
         for key, value in list(out.items()):
             if key == "rows":
                 out[key] = value[keep].reset_index(drop=True)
-            elif key != "skipped":
+            elif key not in ("skipped", "n_pairs"):
                 out[key] = [v for v, k in zip(value, keep) if k] if isinstance(value, list) else value[keep]
     return out
 
 
 NUMERIC = ("v0", "vy0", "omega0", "mass", "inertia", "has_inertia", "d", "gamma", "accel_x", "accel_y",
-           "d_from_geometry", "overall_width", "overlap_length", "a_p")
+           "d_from_geometry", "overall_width", "overlap_length", "a_p", "heading")
 
 
 def physics_arrays(arrays):
@@ -226,6 +336,8 @@ def with_instrument(arrays, instrument, truth_channels=None):
     for c in INSTRUMENTS[instrument]:
         j = CHANNELS.index(c)
         new = mask[:, j] == 0
+        if instrument == "load_cells":  # between two vehicles there is no barrier to carry them
+            new &= np.arange(len(new)) < len(new) - 2 * arrays.get("n_pairs", 0)
         sigma[new, j] = TYPICAL_SIGMA[c] * (arrays["mass"][new] / 1500.0 if c.startswith("impulse") else 1.0)
         mask[new, j] = 1.0
         if truth_channels is not None:
@@ -239,8 +351,13 @@ def with_instrument(arrays, instrument, truth_channels=None):
 
 
 def present_instruments(arrays):
-    """Instruments carried by every test / by some tests."""
+    """Instruments carried by every test / by some tests (load cells: every barrier test)."""
     m = arrays["mask"] > 0
-    every = [k for k, cs in INSTRUMENTS.items() if all(m[:, CHANNELS.index(c)].all() for c in cs)]
+    barrier = np.arange(len(m)) < len(m) - 2 * arrays.get("n_pairs", 0)
+
+    def rows(k):
+        return m[barrier] if k == "load_cells" else m
+
+    every = [k for k, cs in INSTRUMENTS.items() if all(rows(k)[:, CHANNELS.index(c)].all() for c in cs)]
     some = [k for k, cs in INSTRUMENTS.items() if any(m[:, CHANNELS.index(c)].any() for c in cs)]
     return every, some

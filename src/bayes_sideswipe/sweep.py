@@ -29,9 +29,9 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named", "cover90",
-           "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "tried", "elpd_diff", "elpd_diff_se",
-           "seconds")
+COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named",
+           "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "tried", "elpd_diff",
+           "elpd_diff_se", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line.
 SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried"))
@@ -46,6 +46,7 @@ class Job:
     seed: int
     user: str  # the user effect file among the candidates
     n_tests: int = 40
+    pairs: int = 0  # vehicle-to-vehicle tests besides the n_tests barrier tests
     level: str = "full"
     nuisance: str = "model"
     chains: int = 4
@@ -78,7 +79,7 @@ def job_database(job, by_name):
     truth_params = {k: v * job.size for k, v in MODERATE[job.effect].items()}
     hidden = ((by_name[job.effect],), (truth_params,)) if job.effect != "none" and job.size else ((), ())
     records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
-                                        seed=100 + job.seed, nuisance=job.nuisance)
+                                        seed=100 + job.seed, nuisance=job.nuisance, pairs=job.pairs)
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
                           warmup=job.warmup, draws=job.draws, population=job.population, e_prior=job.e_prior)
     return records, truth_params, settings
@@ -101,8 +102,8 @@ def sweep_task(job):
         kept = bool(step["accepted"] and step["effect"] == job.effect)
         cover = kept and all(lo <= truth_params[k.split(".")[1]] <= hi
                              for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
-        return {"effect": job.effect, "size": job.size, "seed": job.seed, "nuisance": job.nuisance,
-                "population": job.population, "e_prior": job.e_prior,
+        return {"effect": job.effect, "size": job.size, "seed": job.seed, "level": job.level, "pairs": job.pairs,
+                "nuisance": job.nuisance, "population": job.population, "e_prior": job.e_prior,
                 "flagged": bool(rep["base"]["fails"]), "first": step["ranking"][0]["effect"] == job.effect,
                 "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
@@ -149,7 +150,7 @@ def summary_table(rows):
 def add_cli_arguments(p):
     """``sweep``: the hidden-effect sweep (serial, or on dask with ``--workers``/``--scheduler``)."""
     from .batch import add_executor_arguments
-    from .synthetic import NUISANCES
+    from .synthetic import LEVELS, NUISANCES
 
     p.add_argument("--effects", default="tire_impulse,contact_moment,marker_offset,gyro_bias",
                    help=f"hidden effects, comma-separated (of {', '.join(MODERATE)}; 'none' = control)")
@@ -160,8 +161,11 @@ def add_cli_arguments(p):
                    help="off: the out-of-model robustness suite (issue 11): nuisance unlike the fitting model's")
     p.add_argument("--user", default=None, help="the user effect file among the candidates "
                                                 "(default examples/effects/gyro_bias.py)")
-    p.add_argument("--n-tests", type=int, default=40, help="tests per database (default 40)")
-    p.add_argument("--level", default="full", help="instrumentation level of the synthetic tests (default full)")
+    p.add_argument("--n-tests", type=int, default=40, help="barrier tests per database (default 40)")
+    p.add_argument("--pairs", type=int, default=0, help="vehicle-to-vehicle tests per database besides (default 0)")
+    p.add_argument("--level", default="full", choices=sorted(LEVELS),
+                   help="instrumentation of the synthetic tests (default full; mixed: issue 11's video, measured phi "
+                        "and load cells on most)")
     for name, default in (("chains", 4), ("warmup", 500), ("draws", 750)):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
@@ -180,8 +184,8 @@ def run_cli(args):
     from .batch import executor
 
     job_list = jobs(args.effects.split(","), [float(s) for s in args.sizes.split(",")], args.seeds,
-                    first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, level=args.level,
-                    nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws,
+                    first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, pairs=args.pairs,
+                    level=args.level, nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws,
                     population=args.population, e_prior=args.e_prior)
     t0 = time.perf_counter()
     done = []
