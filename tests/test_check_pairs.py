@@ -96,8 +96,6 @@ def test_pairs_become_two_rows_after_the_barrier_tests():
 
 @pytest.mark.parametrize("change, match", [
     (lambda r: r.drop(index=r.index[-1]), r"test SYN004-P02: 1 vehicle row\(s\).*needs exactly two"),
-    (lambda r: r.assign(mass=np.where(r.test_id == "SYN004-P01", np.nan, r.mass)),
-     r"test SYN004-P01 \(vehicle-to-vehicle\): column 'mass' is required for both vehicles"),
     (lambda r: r.assign(gamma=r.gamma + np.where(r.vehicle_label == "b", 0.1, 0.0)),
      r"test SYN004-P01 \(vehicle-to-vehicle\): column 'gamma' differs between the vehicles"),
     (lambda r: r.assign(group=np.where(r.vehicle_label == "b", None, r.group)),
@@ -111,6 +109,15 @@ def test_bad_vehicle_to_vehicle_records_are_refused_by_name(change, match):
     records, _ = synthetic.generate(3, seed=4, pairs=2)
     with pytest.raises(RecordError, match=match):
         I.records_to_arrays(change(records.copy()), source="pairs.csv")
+
+
+def test_a_pair_without_masses_is_skipped_and_said_so():
+    """The paper's Part 2 prints no masses: such a test cannot be modelled, and the check says it left it out."""
+    records, _ = synthetic.generate(3, seed=4, pairs=2)
+    records = records.assign(mass=np.where(records.test_id == "SYN004-P01", np.nan, records.mass))
+    arrays = I.records_to_arrays(records)
+    assert arrays["n_pairs"] == 1 and arrays["test_id"][3:] == ["SYN004-P02/a", "SYN004-P02/b"]
+    assert arrays["skipped"] == ["SYN004-P01 (vehicle-to-vehicle, a vehicle without its mass)"]
 
 
 def test_item_hessian_with_pairs_is_the_full_hessian():

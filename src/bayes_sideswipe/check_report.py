@@ -77,7 +77,8 @@ def format_check(report):
                 if report.get("vehicle_to_vehicle_tests") and "load_cells" in report["instruments"]["some_tests"]
                 else "")]
     if report.get("skipped_tests"):
-        lines.append(f"Skipped (no measurement to check, e.g. fitted parameters only): {', '.join(report['skipped_tests'])}")
+        lines.append("Skipped (no measurement to check, e.g. fitted parameters only; or nothing to model it with): "
+                     + ", ".join(report["skipped_tests"]))
     problems = report["base_diagnostics"] + report["final_diagnostics"]
     if problems:
         lines += ["!" * 78, "SAMPLER DIAGNOSTICS FAIL: the numbers below are not trustworthy:"]

@@ -198,9 +198,11 @@ def _col(df, name, default=np.nan):
 
 
 def _pair_rows(df, source):
-    """The vehicle-to-vehicle rows of ``df``, two per test (a row of vehicle a, then b), tests in file order."""
+    """``(pairs, skipped)``: the vehicle-to-vehicle tests of ``df`` as two-row frames (vehicle a, then b), in
+    file order, and the ids of those the check cannot model (a vehicle without its mass: the impulse divides
+    between the two by mass; the paper's Part 2 prints none)."""
     veh = df[df["configuration"] == "vehicle"]
-    out, problems = [], []
+    out, skipped, problems = [], [], []
     for test_id, rows in veh.groupby("test_id", sort=False):
         labels = [str(x) for x in rows["vehicle_label"]] if "vehicle_label" in rows else ["a"] * len(rows)
         if len(rows) != 2:
@@ -208,26 +210,26 @@ def _pair_rows(df, source):
                             "test needs exactly two, one per vehicle")
             continue
         rows = rows.iloc[np.argsort(labels, kind="stable")]
+        if not np.isfinite(_col(rows, "mass")).all():
+            skipped.append(f"{test_id} (vehicle-to-vehicle, a vehicle without its mass)")
+            continue
         where = f"test {test_id} (vehicle-to-vehicle)"
-        for col in ("mass",):
-            if not np.isfinite(_col(rows, col)).all():
-                problems.append(f"{where}: column {col!r} is required for both vehicles (the impulse divides "
-                                "between them by their masses)")
         gamma = _col(rows, "gamma")
         if np.isfinite(gamma).all() and abs(gamma[0] - gamma[1]) > 1e-9:
             problems.append(f"{where}: column 'gamma' differs between the vehicles ({gamma[0]:.6g} and "
                             f"{gamma[1]:.6g} rad); the crush surface is common: give one value")
         if np.isfinite(_col(rows, "impulse_x")).any() or np.isfinite(_col(rows, "impulse_y")).any():
             problems.append(f"{where}: columns 'impulse_x'/'impulse_y' are barrier load cells; there is no barrier")
-        if rows["group"].isna().any() if "group" in rows else True:
+        groups = rows["group"] if "group" in rows else pd.Series([None, None])
+        if groups.isna().any():
             problems.append(f"{where}: column 'group' is required for both vehicles (the per-test group "
                             "mixture is built for barrier tests only)")
-        elif rows["group"].nunique() != 1:
+        elif groups.nunique() != 1:
             problems.append(f"{where}: column 'group' differs between the vehicles; a test has one group")
         out.append(rows)
     if problems:
         raise RecordError(f"{source}: " + f"\n{source}: ".join(problems))
-    return out
+    return out, skipped
 
 
 def records_to_arrays(df, *, source="<tests>"):
@@ -239,9 +241,9 @@ def records_to_arrays(df, *, source="<tests>"):
     "ID/b"), after every barrier row; ``n_pairs`` counts them. Missing video
     sigmas take :data:`DEFAULT_VIDEO_SIGMA`. Barrier tests without mass use
     unit mass (every kinematic channel is then mass-free; load cells require
-    the mass); both vehicles of a pair need their masses.
+    the mass); a pair without both masses is skipped (listed in ``skipped``).
     """
-    pairs = _pair_rows(df, source)
+    pairs, unmodelled = _pair_rows(df, source)
     n_barrier = int((df["configuration"] == "barrier").sum())
     frames = [df[df["configuration"] == "barrier"]] + pairs
     rows = pd.concat(frames).reset_index(drop=True) if pairs else frames[0].reset_index(drop=True)
@@ -302,7 +304,7 @@ def records_to_arrays(df, *, source="<tests>"):
     both = keep[n_barrier:].reshape(-1, 2).any(axis=1)
     keep[n_barrier:] = np.repeat(both, 2)
     out["n_pairs"] = int(both.sum())
-    out["skipped"] = [t for t, k in zip(out["test_id"], keep) if not k]
+    out["skipped"] = [t for t, k in zip(out["test_id"], keep) if not k] + unmodelled
     if not keep.any():
         raise RecordError(f"{source}: no test carries a measurement the check can use "
                           f"(expected at least one of {', '.join(CHANNELS)})")
