@@ -122,7 +122,7 @@ def test_a_pair_without_masses_is_skipped_and_said_so():
 
 def test_item_hessian_with_pairs_is_the_full_hessian():
     """The Laplace start's Hessian, assembled from probes (inference.item_hessian), equals the dense one
-    when the vehicles of a pair interact; without telling it the pairs, it would not."""
+    when the vehicles of a pair interact; their cross terms are not small, so probing all rows at once would not."""
     import numpyro
 
     from bayes_sideswipe import inference
@@ -135,10 +135,13 @@ def test_item_hessian_with_pairs_is_the_full_hessian():
     dim, _, _, _, hvps = inference._laplace_functions(mcmc, data)
     x = np.random.default_rng(0).normal(size=dim) * 0.3
     full = np.asarray(hvps(jnp.asarray(x), jnp.eye(dim), data))
-    hess, _ = inference.item_hessian(mcmc, data, x, n, data["pairs"])
+    hess, index = inference.item_hessian(mcmc, data, x, n, data["pairs"])
     np.testing.assert_allclose(hess, full, rtol=0, atol=1e-9 * np.abs(full).max())
-    unpaired, _ = inference.item_hessian(mcmc, data, x, n)
-    assert np.abs(unpaired - full).max() > 1e-3 * np.abs(full).max()
+    # the two vehicles' parameters do interact: probing all rows at once (no pairs) would mix these terms in
+    a, b = data["pairs"][0]
+    per_row = [v for v in index.values() if len(v) == n]
+    cross = max(np.abs(full[np.ix_(p[[a]], q[[b]])]).max() for p in per_row for q in per_row)
+    assert cross > 1e-3 * np.abs(full).max()
 
 
 @pytest.mark.slow
