@@ -1,4 +1,4 @@
-"""Synthetic barrier-test databases whose truth may include a hidden effect.
+"""Synthetic barrier-test databases (and head-on vehicle-to-vehicle tests) whose truth may include a hidden effect.
 
 Used to prove the model-criticism loop (:mod:`bayes_sideswipe.check`): the
 generator knows an effect the fitting code is not told about, and the check
