@@ -134,9 +134,14 @@ def pair_index(n_rows, n_pairs):
     return np.arange(n_rows - 2 * n_pairs, n_rows).reshape(n_pairs, 2)
 
 
+def pairs_of(data):
+    """``data["pairs"]``, or no pairs for a data dict built without it (as before vehicle-to-vehicle tests)."""
+    return data.get("pairs", np.zeros((0, 2), int))
+
+
 def n_pairs(data):
     """How many vehicle-to-vehicle tests ``data`` has (static under jit: an array shape)."""
-    return data["pairs"].shape[0] if "pairs" in data else 0
+    return pairs_of(data).shape[0]
 
 
 def share_pairs(x, pairs):
@@ -192,7 +197,7 @@ def mu_used(samples, data):
     """The mu/mu0 each test uses (flat draws): its ``mu_frac`` if sideswipe, ``1 - 0.03 u`` if not (a
     vehicle-to-vehicle test's vehicle-b row: vehicle a's)."""
     ns = 1.0 - (1.0 - MU_NS_LOW) * samples["mu_ns_u"] if "mu_ns_u" in samples else 1.0
-    return share_pairs(np.where(sideswipe_used(samples, data), samples["mu_frac"], ns), data.get("pairs", ()))
+    return share_pairs(np.where(sideswipe_used(samples, data), samples["mu_frac"], ns), pairs_of(data))
 
 
 def p_sideswipe(fit_, data, test_ids):
@@ -302,7 +307,7 @@ def _learned_population(data, mu, u):
     og, ss = data["open_group"], data["sideswipe"]
     if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
         n = mu.shape[0]
-        keep = np.setdiff1d(np.arange(n), np.arange(n - 2 * n_pairs(data) + 1, n, 2))
+        keep = np.setdiff1d(np.arange(n), pair_index(n, n_pairs(data))[:, 1])  # numpy: static under jit
         og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
     return _population_density_fn()(og, ss, logit_m, log_c, log_b, mu, u)
 
@@ -468,7 +473,7 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
         return
     with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
         init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects),
-                                         data.get("pairs"))
+                                         pairs_of(data))
         # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
         mcmc.sampler._inverse_mass_matrix = mass
         key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
@@ -530,7 +535,7 @@ def criticise(data, effects, samples, diverging=0):
     eff = {f"{x.name}.{p.name}": flat[f"{x.name}.{p.name}"] for x in effects for p in x.params}
     mu = mu_used(flat, data)
     pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff,
-                                                     data.get("pairs", np.zeros((0, 2), int))))
+                                                     pairs_of(data)))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
     zs = (obs[None] - pred) / sigma[None]
     ll_c = np.where(mask[None], -0.5 * zs**2 - np.log(sigma[None]) - 0.5 * math.log(2 * math.pi), 0.0)
@@ -650,10 +655,8 @@ def _point(fit_, data):
     s = {k: v.reshape((-1,) + v.shape[2:]) for k, v in fit_.samples.items()}
     phi = local_params(s["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
     d = local_params(s["d_z"], data["d_nom"][None], data["d_sd"][None])
-    theta = np.stack([share_pairs(np.median(s["e"], 0), data.get("pairs", ())), np.median(mu_used(s, data), 0),
-                      np.median(phi, 0),
-                      np.median(s["k"], 0),
-                      np.median(d, 0)], -1)
+    theta = np.stack([share_pairs(np.median(s["e"], 0), pairs_of(data)), np.median(mu_used(s, data), 0),
+                      np.median(phi, 0), np.median(s["k"], 0), np.median(d, 0)], -1)
     current = {f"{x.name}.{p.name}": float(np.median(s[f"{x.name}.{p.name}"])) for x in fit_.effects for p in x.params}
     return theta, current
 
@@ -734,7 +737,7 @@ def _jacobians(data, base_effects, current, candidate, theta):
         C = pp.shape[-1]
         pred = np.concatenate([pred, pp.reshape(2 * n_p, C)])
         jb = np.concatenate([jb, pb.reshape(2 * n_p, C, -1)])
-        blocks += [([nb + 2 * j, nb + 2 * j + 1], pt[j].reshape(2 * C, 10)) for j in range(n_p)]
+        blocks += [(list(rows), J.reshape(2 * C, 10)) for rows, J in zip(pair_index(theta.shape[0], n_p), pt)]
     scale = data["mask"] / data["sigma"]
     r = (data["obs"] - pred) * scale
     blocks = [(rows, J * scale[rows].reshape(-1)[:, None]) for rows, J in blocks]  # J's rows: (vehicle, channel)

@@ -979,12 +979,15 @@ def item_hessian(mcmc, data, x, n, pairs=None):
     probes[len(items) * len(groups) + np.arange(len(shared)), shared] = 1.0
     hv = np.asarray(hvps(jnp.asarray(x), jnp.asarray(probes), data))
     hess = np.zeros((dim, dim))
-    for r, (g, k) in enumerate((g, k) for g in groups for k in items):
+    r = 0
+    for g in groups:
         # item i's row of site q against site k of the group's item it meets (i itself, or its partner)
-        met = np.where(g, np.arange(n), partner)
         touched = g | g[partner]
-        for q in items:
-            hess[index[q][touched], index[k][met[touched]]] = hv[r, index[q][touched]]
+        met = np.where(g, np.arange(n), partner)[touched]
+        for k in items:
+            for q in items:
+                hess[index[q][touched], index[k][met]] = hv[r, index[q][touched]]
+            r += 1
     rest = len(items) * len(groups)
     hess[:, shared] = hv[rest:].T  # a shared probe's product is that column exactly
     hess[shared, :] = hv[rest:]

@@ -117,7 +117,11 @@ def _vehicle_body(test, phi, k):
 
 
 def _vehicle_channels(test, change, impulse, phi):
-    """The channels of one vehicle of a pair, in its own pre-impact frame (``impulse``: on it, global)."""
+    """The channels of one vehicle of a pair, in its own pre-impact frame (``impulse``: on it, global).
+
+    :func:`predict` builds a barrier test's channels itself, without the rotation by the heading (0 there):
+    sharing this would move the barrier checks' numbers in the last digits.
+    """
     h = test["heading"]
     v, dv, p = _own_frame(change.velocity, h), _own_frame(change.delta_v, h), _own_frame(impulse, h)
     w = change.delta_yaw_rate
@@ -244,9 +248,9 @@ def records_to_arrays(df, *, source="<tests>"):
     the mass); a pair without both masses is skipped (listed in ``skipped``).
     """
     pairs, unmodelled = _pair_rows(df, source)
-    n_barrier = int((df["configuration"] == "barrier").sum())
-    frames = [df[df["configuration"] == "barrier"]] + pairs
-    rows = pd.concat(frames).reset_index(drop=True) if pairs else frames[0].reset_index(drop=True)
+    barrier = df[df["configuration"] == "barrier"]
+    n_barrier = len(barrier)
+    rows = (pd.concat([barrier] + pairs) if pairs else barrier).reset_index(drop=True)
     if len(rows) == 0:
         raise RecordError(f"{source}: no barrier tests (configuration 'barrier') and no vehicle-to-vehicle tests "
                           "(two 'vehicle' rows): nothing the check models")
@@ -339,7 +343,7 @@ def with_instrument(arrays, instrument, truth_channels=None):
         j = CHANNELS.index(c)
         new = mask[:, j] == 0
         if instrument == "load_cells":  # between two vehicles there is no barrier to carry them
-            new &= np.arange(len(new)) < len(new) - 2 * arrays.get("n_pairs", 0)
+            new &= barrier_rows(arrays)
         sigma[new, j] = TYPICAL_SIGMA[c] * (arrays["mass"][new] / 1500.0 if c.startswith("impulse") else 1.0)
         mask[new, j] = 1.0
         if truth_channels is not None:
@@ -352,13 +356,18 @@ def with_instrument(arrays, instrument, truth_channels=None):
     return out
 
 
+def barrier_rows(arrays):
+    """Which rows of :func:`records_to_arrays`' arrays are barrier tests (the rest: vehicle-to-vehicle pairs)."""
+    n = len(arrays["mask"])
+    return np.arange(n) < n - 2 * arrays.get("n_pairs", 0)
+
+
 def present_instruments(arrays):
     """Instruments carried by every test / by some tests (load cells: every barrier test)."""
     m = arrays["mask"] > 0
-    barrier = np.arange(len(m)) < len(m) - 2 * arrays.get("n_pairs", 0)
 
     def rows(k):
-        return m[barrier] if k == "load_cells" else m
+        return m[barrier_rows(arrays)] if k == "load_cells" else m
 
     every = [k for k, cs in INSTRUMENTS.items() if all(rows(k)[:, CHANNELS.index(c)].all() for c in cs)]
     some = [k for k, cs in INSTRUMENTS.items() if any(m[:, CHANNELS.index(c)].any() for c in cs)]

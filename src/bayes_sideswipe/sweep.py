@@ -29,9 +29,9 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "flagged", "first", "kept", "named",
-           "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "tried", "elpd_diff",
-           "elpd_diff_se", "seconds")
+COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "flagged", "first",
+           "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "tried",
+           "elpd_diff", "elpd_diff_se", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line.
 SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried"))
@@ -185,8 +185,8 @@ def run_cli(args):
 
     job_list = jobs(args.effects.split(","), [float(s) for s in args.sizes.split(",")], args.seeds,
                     first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, pairs=args.pairs,
-                    level=args.level, nuisance=args.nuisance, chains=args.chains, warmup=args.warmup, draws=args.draws,
-                    population=args.population, e_prior=args.e_prior)
+                    level=args.level, nuisance=args.nuisance, chains=args.chains, warmup=args.warmup,
+                    draws=args.draws, population=args.population, e_prior=args.e_prior)
     t0 = time.perf_counter()
     done = []
 
