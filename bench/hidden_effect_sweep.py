@@ -19,6 +19,9 @@ was kept. Size 0 / effect ``none`` is the control.
         --effects tire_impulse,contact_moment,marker_offset,video_scale --user examples/effects/video_scale.py
     # the same under issue 11's instrumentation (video, measured phi, 3 % load cells on 80 % of the tests)
     python bench/hidden_effect_sweep.py --nuisance off --level mixed ...   # the two commands above, --level added
+    # ... and with e's population learned (docs/sweeps/off_model_mixed_learned_e.csv)
+    python bench/hidden_effect_sweep.py --nuisance off --level mixed --e-prior learned --sizes 1 --seeds 10 \
+        --effects marker_offset,contact_moment,video_scale,tire_impulse --user examples/effects/video_scale.py --workers 2
     # vehicle-to-vehicle tests: 20 barrier and 10 head-on vehicle-to-vehicle tests per database
     python bench/hidden_effect_sweep.py --nuisance off --n-tests 20 --pairs 10 --sizes 1 --seeds 3 \
         --effects none,tire_impulse,contact_moment,marker_offset --user examples/effects/video_scale.py

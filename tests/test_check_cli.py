@@ -13,8 +13,7 @@ from bayes_sideswipe import synthetic
 pytestmark = pytest.mark.slow
 
 
-# A short run: determinism does not depend on its length, and the learned-population test
-# below reuses its compiled sampler (same settings, same database size).
+# A short run: determinism does not depend on its length.
 SHORT = {"chains": 1, "warmup": 150, "draws": 150}
 
 
@@ -29,22 +28,27 @@ def test_same_seed_same_numbers():
 
 
 def test_learned_populations_move_toward_the_database():
-    """population="learned" (issue 11): on an off-model database (sideswipe mu/mu0 uniform on [0.6, 0.97], not the
-    prior's Beta), the learned sideswipe mean moves from the prior's toward the database's; "fixed" keeps the prior."""
+    """population="learned" (issue 11) and e_prior="learned" (session 18): on an off-model database (sideswipe
+    mu/mu0 uniform on [0.6, 0.97], e uniform on [0, 0.4] and [0, 0.3], not the priors' Betas), the learned
+    sideswipe mu/mu0 mean and the learned e mean move from the priors' toward the database's; "fixed" keeps the
+    priors. The e site itself stays Uniform(0, 1): its population enters as a factor of its own."""
     records, truth = synthetic.generate(40, seed=SEED, nuisance="off")
-    settings = C.Settings(population="learned", **SHORT)
+    settings = C.Settings(population="learned", e_prior="learned", **SHORT)
     data, _ = C.prepare(records, settings)
+    np.testing.assert_array_equal(data["e_ab"], 1.0)
     f = C.fit(data, (), settings)
-    assert {"pop_logit_mean", "pop_log_conc", "mu_ns_log_b"} <= set(f.samples)
-    _, mu_ab, b = C.population_ab(f.samples, data)
-    prior = data["mu_ab"][0, 0] / data["mu_ab"][0].sum()
-    learned = mu_ab[0, 0] / mu_ab[0].sum()
+    assert {"pop_logit_mean", "pop_log_conc", "mu_ns_log_b", "e_pop_logit_mean", "e_pop_log_conc"} <= set(f.samples)
+    e_ab, mu_ab, b = C.population_ab(f.samples, data)
     tests = truth["tests"]
-    true_mean = tests[tests.group == "sideswipe"].mu_frac.mean()
-    print("sideswipe mu/mu0 mean: prior", prior, "learned", learned, "database", true_mean, "ns b", b[0])
-    assert abs(learned - true_mean) < 0.5 * abs(prior - true_mean)
+    for name, prior_ab, learned_ab, true_mean in (
+            ("sideswipe mu/mu0", data["mu_ab"][0], mu_ab[0], tests[tests.group == "sideswipe"].mu_frac.mean()),
+            ("e", data["e_centre"], e_ab[0], tests.e.mean())):
+        prior, learned = prior_ab[0] / prior_ab.sum(), learned_ab[0] / learned_ab.sum()
+        print(name, "mean: prior", prior, "learned", learned, "database", true_mean)
+        assert abs(learned - true_mean) < 0.5 * abs(prior - true_mean), name
     fixed = C.population_ab({}, data)
     np.testing.assert_array_equal(fixed[1], data["mu_ab"])
+    np.testing.assert_array_equal(fixed[0], data["e_ab"])
 
 
 def test_check_command_end_to_end(tmp_path, capsys):

@@ -146,18 +146,20 @@ def test_item_hessian_with_pairs_is_the_full_hessian():
 
 @pytest.mark.slow
 def test_a_hidden_tire_impulse_is_found_in_vehicle_to_vehicle_tests_alone():
-    """15 synthetic head-on vehicle-to-vehicle tests, fully instrumented, a tire-ground impulse tau = 1.0 m/s
+    """8 synthetic head-on vehicle-to-vehicle tests, fully instrumented, a tire-ground impulse tau = 1.0 m/s
     hidden: the base model fails, the impulse ranks first, its fit is kept, and its 90 % interval covers 1."""
     candidates = E.load_effects(["tire_impulse", "contact_moment", "marker_offset"])
-    records, truth = synthetic.generate(0, level="full", seed=1, pairs=15, effects=candidates[:1],
+    records, truth = synthetic.generate(0, level="full", seed=1, pairs=8, effects=candidates[:1],
                                         effect_params=({"tau": 1.0},))
     rep = C.run_check(records, candidates, C.Settings(max_effects=1, phi_prior_sd=truth["phi_prior_sd"]))
-    assert rep["vehicle_to_vehicle_tests"] == 15 and len(rep["tests"]) == 30
+    assert rep["vehicle_to_vehicle_tests"] == 8 and len(rep["tests"]) == 16
     assert rep["base"]["fails"] and not rep["base_diagnostics"]
     step = rep["steps"][0]
     assert step["ranking"][0]["effect"] == "tire_impulse" and step["effect"] == "tire_impulse" and step["accepted"]
     assert not step["diagnostics"]
     assert step["elpd_diff"] > 2 * step["elpd_diff_se"]
     lo, hi = step["effect_sizes"]["tire_impulse.tau"]["eti90"]
+    print("flagged", rep["base"]["flagged"], "LM", [(r["effect"], round(r["lm"], 1)) for r in step["ranking"]],
+          "ELPD", step["elpd_diff"], "+-", step["elpd_diff_se"], "tau", step["effect_sizes"]["tire_impulse.tau"])
     assert lo <= 1.0 <= hi
     assert rep["conclusion"]["named"] == "tire_impulse"

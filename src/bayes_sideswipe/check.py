@@ -60,11 +60,12 @@ class Settings:
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
     population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model) or "fixed" (the group priors)
-    e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)) or "group" (the group prior's Beta); see prepare
+    e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)), "group" (the group prior's Beta) or "learned"
+    # (a Beta population learned from the tests, :func:`_learned_e`); see prepare
 
 
 POPULATIONS = ("fixed", "learned")
-E_PRIORS = ("weak", "group")
+E_PRIORS = ("weak", "group", "learned")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
 
@@ -102,6 +103,10 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     # 0.112 [0.096, 0.131]). A learned e population mixed too slowly (docs/criticism.md). Each test's
     # instruments identify its e; the prior only has to keep it in [0, 1].
     e_ab = table["e"][gidx] if settings.e_prior == "group" else np.ones((len(gidx), 2))
+    # "learned": the site stays Uniform(0, 1) and a population factor (one Beta for both groups, whose e
+    # priors nearly agree: means 0.137 and 0.107) is centred on the groups' tests pooled (_learned_e).
+    n_s, n_ns = n_group["sideswipe"], n_group["non_sideswipe"]
+    e_centre = (n_s * np.asarray(table["e"][0]) + n_ns * np.asarray(table["e"][1])) / (n_s + n_ns)
     phi_sd = np.where(arrays["phi_measured"], PHI_MEASURED_PRIOR_SD, settings.phi_prior_sd)
     model_data = {
         "phys": I.physics_arrays(arrays),
@@ -110,7 +115,7 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         # Beta(1, b)); 6 of the paper's 16 sit at 97.4-99.3 %, and forcing mu = mu0 made check name
         # spurious effects on data whose non-sideswipe tests were not exactly at 1 (issue 11). Each
         # test keeps both sites (the unused one a pseudo-prior), so every test has the same sites.
-        "e_ab": e_ab, "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
+        "e_ab": e_ab, "e_centre": e_centre, "mu_ab": table["mu_frac"][np.zeros_like(gidx)],
         "ns_b": np.full(len(gidx), mu_ns_b_from_mean(table["mu_frac"][1][0] / table["mu_frac"][1].sum())),
         "sideswipe": gidx == 0, "open_group": open_group,
         "logit_p_sideswipe": np.full(len(gidx), math.log(n_group["sideswipe"] / n_group["non_sideswipe"])),
@@ -208,7 +213,7 @@ def p_sideswipe(fit_, data, test_ids):
     return {t: float(q) for t, q, o in zip(test_ids, p, data["open_group"]) if o}
 
 
-def model(data, effects=(), population="fixed", mixture=False):
+def model(data, effects=(), population="fixed", mixture=False, learn_e=False):
     """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal channels.
 
     Each test's e has ``data["e_ab"]``'s Beta (Uniform(0, 1) by default; :func:`prepare`). ``population="fixed"``: its
@@ -218,7 +223,8 @@ def model(data, effects=(), population="fixed", mixture=False):
     test has no group (``data["open_group"]``); its likelihood is the
     mixture of the sideswipe and non-sideswipe mu/mu0 (both sites carry their
     laws, so the unused one is a pseudo-prior and the mixture weight is the
-    likelihood ratio), and ``group_log_odds`` is kept to draw its group.
+    likelihood ratio), and ``group_log_odds`` is kept to draw its group. ``learn_e``: e's
+    population is learned too (:func:`_learned_e`; ``e_prior="learned"``).
     """
     import numpyro
     import numpyro.distributions as dist
@@ -241,6 +247,8 @@ def model(data, effects=(), population="fixed", mixture=False):
         zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
     if learned:
         numpyro.factor("population", _learned_population(data, mu, u))
+    if learn_e:
+        numpyro.factor("e_population", _learned_e(data, e))
     mu_ns = 1.0 - (1.0 - MU_NS_LOW) * u
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
@@ -281,7 +289,8 @@ def _loglik_fn(effects, mixture):
 def _learned_population(data, mu, u):
     """log density of the tests' mu/mu0 under group populations learned from them (issue 11).
 
-    e is not learned (its prior is weak by default; :func:`prepare`). The sideswipe mu/mu0 gets a Beta whose mean
+    e is not learned here (its prior is weak by default; :func:`prepare`; ``e_prior="learned"``: :func:`_learned_e`).
+    The sideswipe mu/mu0 gets a Beta whose mean
     and concentration are learned, the non-sideswipe ``1 - 0.03 u``,
     ``u ~ Beta(1, b)``, a learned ``b``; centred on the group priors, sd
     :data:`POPULATION_SD` on the logit mean, log concentration and log b. Why:
@@ -292,7 +301,8 @@ def _learned_population(data, mu, u):
     in-model suite (its logit mean at R-hat 1.013-1.025, bulk ESS 180-350;
     centred, non-centred and with a dense block alike; docs/criticism.md).
     With e at its group prior, off model, the contact moment's size was then
-    covered in 3 of 10 databases (10 of 10 with e learned too): hence the weak e.
+    covered in 3 of 10 databases (10 of 10 with e learned too): hence the weak e. (Session 18: a learned e
+    still failed the diagnostics gate in 6 of 10 contact-moment fits under the mixed instrumentation.)
     Each test keeps both mu sites; the one its group does not use is
     Uniform(0, 1) with no factor (an open-group test uses both).
     """
@@ -306,10 +316,53 @@ def _learned_population(data, mu, u):
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
     og, ss = data["open_group"], data["sideswipe"]
     if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
-        n = mu.shape[0]
-        keep = np.setdiff1d(np.arange(n), pair_index(n, n_pairs(data))[:, 1])  # numpy: static under jit
+        keep = _population_rows(data)
         og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
     return _population_density_fn()(og, ss, logit_m, log_c, log_b, mu, u)
+
+
+def _population_rows(data):
+    """The rows that are members of a population: every row but a vehicle-to-vehicle test's vehicle b
+    (a pair is one test; its b row's e and mu/mu0 are prior-only). numpy: static under jit."""
+    n = data["obs"].shape[0]
+    return np.setdiff1d(np.arange(n), pair_index(n, n_pairs(data))[:, 1])
+
+
+def _learned_e(data, e):
+    """log density of the tests' e under a Beta population learned from them (``e_prior="learned"``).
+
+    Why: with video and load cells only, e is weakly identified per test and a shared effect's size
+    leans on its prior. Under issue 11's mixed instrumentation a marker offset's dx came out
+    0.413 [0.374, 0.454] m for a truth of 0.35 with e Uniform(0, 1), 0.367 [0.333, 0.403] with e at
+    the group prior the data were drawn from (in-model database, seed 100). A learned population
+    needs no such knowledge. Mean and concentration centred on the pooled group priors
+    (``data["e_centre"]``), sd :data:`POPULATION_SD` on the logit mean and log concentration.
+    """
+    import jax.numpy as jnp
+    import numpyro
+    import numpyro.distributions as dist
+
+    a0, b0 = data["e_centre"][0], data["e_centre"][1]
+    logit_m = numpyro.sample("e_pop_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD))
+    log_c = numpyro.sample("e_pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
+    if n_pairs(data):
+        e = e[_population_rows(data)]
+    return _e_density_fn()(logit_m, log_c, e)
+
+
+@functools.lru_cache(maxsize=1)
+def _e_density_fn():
+    """:func:`_learned_e`'s density, jitted (why: :func:`_loglik_fn`)."""
+    import jax
+    import jax.numpy as jnp
+
+    from .distributions import Beta
+
+    def f(logit_m, log_c, e):
+        m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
+        return jnp.sum(Beta(m * c, (1.0 - m) * c).log_prob(e))
+
+    return jax.jit(f)
 
 
 @functools.lru_cache(maxsize=1)
@@ -331,16 +384,19 @@ def _population_density_fn():
 
 def population_ab(samples, data):
     """Per-test Beta (a, b) of e and mu/mu0 and the non-sideswipe b: the group priors, or, where the
-    mu/mu0 population was learned, its posterior medians."""
-    if "pop_logit_mean" not in samples:
-        return data["e_ab"], data["mu_ab"], data["ns_b"]
-    s = {k: np.asarray(v).reshape(-1) for k, v in samples.items() if k in ("pop_logit_mean", "pop_log_conc",
-                                                                          "mu_ns_log_b")}
-    m = 1.0 / (1.0 + np.exp(-np.median(s["pop_logit_mean"])))
-    c = np.exp(np.median(s["pop_log_conc"]))
+    mu/mu0 (or e) population was learned, its posterior medians."""
     n = len(data["sideswipe"])
-    return (data["e_ab"], np.tile([m * c, (1.0 - m) * c], (n, 1)),
-            np.full(n, float(np.exp(np.median(s["mu_ns_log_b"])))))
+
+    def beta_ab(logit_mean, log_conc):
+        m = 1.0 / (1.0 + np.exp(-np.median(samples[logit_mean])))
+        c = np.exp(np.median(samples[log_conc]))
+        return np.tile([m * c, (1.0 - m) * c], (n, 1))
+
+    e_ab = beta_ab("e_pop_logit_mean", "e_pop_log_conc") if "e_pop_logit_mean" in samples else data["e_ab"]
+    if "pop_logit_mean" not in samples:
+        return e_ab, data["mu_ab"], data["ns_b"]
+    return (e_ab, beta_ab("pop_logit_mean", "pop_log_conc"),
+            np.full(n, float(np.exp(np.median(samples["mu_ns_log_b"])))))
 
 
 _SAMPLERS = {}
@@ -353,7 +409,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
 
     # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population, mixture, CONFIRM_THINNING, pairs)
+           settings.population, mixture, CONFIRM_THINNING, pairs, settings.e_prior == "learned")
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
@@ -368,7 +424,8 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
         # spent 280 000-350 000 leapfrog steps per chain at a step size near 0.007 (bench/bench_check.py,
         # issue 12). The base fit, diagonal, still adapts its mass.
         pilot = _uses_pilot(effects, mixture)
-        kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture),
+        kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture,
+                                        learn_e=settings.e_prior == "learned"),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not pilot)
         thin = CONFIRM_THINNING if pilot else 1
