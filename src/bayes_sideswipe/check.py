@@ -337,6 +337,8 @@ def _learned_e(data, e):
     the group prior the data were drawn from (in-model database, seed 100). A learned population
     needs no such knowledge. Mean and concentration centred on the pooled group priors
     (``data["e_centre"]``), sd :data:`POPULATION_SD` on the logit mean and log concentration.
+    Not the default: it mixes slowly (in-model mixed databases, marker offset: size covered in 9 of 10
+    against 5 with weak e, but the diagnostics gate passed in 1 of 10; docs/criticism.md).
     """
     import jax.numpy as jnp
     import numpyro
