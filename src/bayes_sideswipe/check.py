@@ -310,15 +310,35 @@ def _learned_population(data, mu, u):
     import numpyro
     import numpyro.distributions as dist
 
-    a0, b0 = data["mu_ab"][0]  # the sideswipe group prior
-    logit_m = numpyro.sample("pop_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD))
-    log_c = numpyro.sample("pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
+    logit_m, log_c = _beta_hyperparameters("pop", *data["mu_ab"][0])  # about the sideswipe group prior
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
     og, ss = data["open_group"], data["sideswipe"]
     if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
         keep = _population_rows(data)
         og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
     return _population_density_fn()(og, ss, logit_m, log_c, log_b, mu, u)
+
+
+def _beta_hyperparameters(prefix, a0, b0):
+    """The sites ``{prefix}_logit_mean`` and ``{prefix}_log_conc`` of a learned Beta population, centred on
+    Beta(a0, b0), sd :data:`POPULATION_SD` each (:func:`_beta_mean_conc` turns them into the Beta)."""
+    import jax.numpy as jnp
+    import numpyro
+    import numpyro.distributions as dist
+
+    return (numpyro.sample(f"{prefix}_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD)),
+            numpyro.sample(f"{prefix}_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD)))
+
+
+def _beta_mean_conc(logit_m, log_c):
+    """The Beta of logit mean ``logit_m`` and log concentration ``log_c``."""
+    import jax
+    import jax.numpy as jnp
+
+    from .distributions import Beta
+
+    m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
+    return Beta(m * c, (1.0 - m) * c)
 
 
 def _population_rows(data):
@@ -340,13 +360,7 @@ def _learned_e(data, e):
     Not the default: it mixes slowly (in-model mixed databases, marker offset: size covered in 9 of 10
     against 5 with weak e, but the diagnostics gate passed in 1 of 10; docs/criticism.md).
     """
-    import jax.numpy as jnp
-    import numpyro
-    import numpyro.distributions as dist
-
-    a0, b0 = data["e_centre"][0], data["e_centre"][1]
-    logit_m = numpyro.sample("e_pop_logit_mean", dist.Normal(jnp.log(a0 / b0), POPULATION_SD))
-    log_c = numpyro.sample("e_pop_log_conc", dist.Normal(jnp.log(a0 + b0), POPULATION_SD))
+    logit_m, log_c = _beta_hyperparameters("e_pop", *data["e_centre"])
     if n_pairs(data):
         e = e[_population_rows(data)]
     return _e_density_fn()(logit_m, log_c, e)
@@ -358,11 +372,8 @@ def _e_density_fn():
     import jax
     import jax.numpy as jnp
 
-    from .distributions import Beta
-
     def f(logit_m, log_c, e):
-        m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
-        return jnp.sum(Beta(m * c, (1.0 - m) * c).log_prob(e))
+        return jnp.sum(_beta_mean_conc(logit_m, log_c).log_prob(e))
 
     return jax.jit(f)
 
@@ -376,8 +387,7 @@ def _population_density_fn():
     from .distributions import Beta
 
     def f(open_group, sideswipe, logit_m, log_c, log_b, mu, u):
-        m, c = jax.nn.sigmoid(logit_m), jnp.exp(log_c)
-        lp_s, lp_ns = Beta(m * c, (1.0 - m) * c).log_prob(mu), Beta(1.0, jnp.exp(log_b)).log_prob(u)
+        lp_s, lp_ns = _beta_mean_conc(logit_m, log_c).log_prob(mu), Beta(1.0, jnp.exp(log_b)).log_prob(u)
         # an open-group test carries both laws (the mixture in model); a known one only its group's
         return jnp.sum(jnp.where(open_group, lp_s + lp_ns, jnp.where(sideswipe, lp_s, lp_ns)))
 
@@ -409,9 +419,10 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
     same size reuse it."""
     from numpyro.infer import MCMC, NUTS
 
+    learn_e = settings.e_prior == "learned"
     # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population, mixture, CONFIRM_THINNING, pairs, settings.e_prior == "learned")
+           settings.population, mixture, CONFIRM_THINNING, pairs, learn_e)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
@@ -427,7 +438,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
         # issue 12). The base fit, diagonal, still adapts its mass.
         pilot = _uses_pilot(effects, mixture)
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture,
-                                        learn_e=settings.e_prior == "learned"),
+                                        learn_e=learn_e),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not pilot)
         thin = CONFIRM_THINNING if pilot else 1
