@@ -17,7 +17,6 @@ site's max R-hat and min bulk ESS.
 """
 
 import argparse
-import dataclasses
 import time
 
 from bayes_sideswipe import check as C
