@@ -41,9 +41,8 @@ def main():
     effect = E.load_effects([a.effect])[0]
     job = sweep.Job(effect.name, 1.0, a.seed, user="", nuisance=a.nuisance, level=a.level, e_prior=a.e_prior,
                     population=a.population)
-    records, truth_params, settings = sweep.job_database(job, {effect.name: effect})
-    tests = synthetic.generate(job.n_tests, effects=(effect,), effect_params=(truth_params,), level=a.level,
-                               seed=100 + a.seed, nuisance=a.nuisance)[1]["tests"]
+    records, truth_params, settings, truth = sweep.job_database(job, {effect.name: effect})
+    tests = truth["tests"]
     if a.true_d:
         records = records.assign(d=tests["d"].to_numpy())
     if a.drop_outlier:

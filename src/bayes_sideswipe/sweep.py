@@ -69,7 +69,8 @@ def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
 
 
 def job_database(job, by_name):
-    """The job's synthetic database, its hidden effect's true parameters and the check's settings.
+    """The job's synthetic database, its hidden effect's true parameters, the check's settings and the
+    generator's truth (:func:`bayes_sideswipe.synthetic.generate`'s second value: each test's nuisance).
 
     ``by_name``: effect name -> effect object (the hidden one must be among them unless the job is a control).
     """
@@ -82,7 +83,7 @@ def job_database(job, by_name):
                                         seed=100 + job.seed, nuisance=job.nuisance, pairs=job.pairs)
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
                           warmup=job.warmup, draws=job.draws, population=job.population, e_prior=job.e_prior)
-    return records, truth_params, settings
+    return records, truth_params, settings, truth
 
 
 def sweep_task(job):
@@ -96,7 +97,7 @@ def sweep_task(job):
         t0 = time.perf_counter()
         # Once per process: check's compiled samplers are keyed by the effect objects.
         candidates = E.load_effects_once(BUILT_IN + (job.user,))
-        records, truth_params, settings = job_database(job, {c.name: c for c in candidates})
+        records, truth_params, settings, _ = job_database(job, {c.name: c for c in candidates})
         rep = C.run_check(records, candidates, settings)
         step = rep["steps"][0]
         kept = bool(step["accepted"] and step["effect"] == job.effect)
