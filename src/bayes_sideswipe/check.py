@@ -44,6 +44,8 @@ FAIL_P = 0.001  # the model fails when the flagged count is this improbable unde
 PHI_MEASURED_PRIOR_SD = math.radians(10.0)  # prior sd of phi around a measured value (the measurement decides)
 K_PRIOR = (1.45, 0.12, 1.0, 1.9)  # radius of gyration (m) when a record has no inertia
 POPULATION_SD = 1.0  # sd of the hyperpriors about the group priors (logit mean, log concentration, log b)
+E_BASIS = 8  # Bernstein basis size of e_prior="bernstein" (Beta(j, E_BASIS + 1 - j), j = 1..E_BASIS; _bernstein_e)
+E_BASIS_FLOOR = 0.05  # share of a uniform spread over the basis in the centre of its weights (no weight near 0)
 
 
 @dataclass(frozen=True)
@@ -60,12 +62,13 @@ class Settings:
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
     population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model) or "fixed" (the group priors)
-    e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)), "group" (the group prior's Beta) or "learned"
-    # (a Beta population learned from the tests, :func:`_learned_e`); see prepare
+    e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)), "group" (the group prior's Beta), "learned"
+    # (a Beta population learned from the tests, :func:`_learned_e`) or "bernstein" (a Bernstein mixture
+    # population learned from them, :func:`_bernstein_e`); see prepare
 
 
 POPULATIONS = ("fixed", "learned")
-E_PRIORS = ("weak", "group", "learned")
+E_PRIORS = ("weak", "group", "learned", "bernstein")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
 
@@ -126,6 +129,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         # static under jit, so it also tells the compiled functions how many pairs there are.
         "pairs": pair_index(len(arrays["test_id"]), arrays["n_pairs"]),
     }
+    if settings.e_prior == "bernstein":  # only then: the other settings' data (and compiled fits) stay as they were
+        model_data["e_basis_centre"] = bernstein_centre(*e_centre)
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
     return model_data, meta
 
@@ -213,7 +218,7 @@ def p_sideswipe(fit_, data, test_ids):
     return {t: float(q) for t, q, o in zip(test_ids, p, data["open_group"]) if o}
 
 
-def model(data, effects=(), population="fixed", mixture=False, learn_e=False):
+def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal channels.
 
     Each test's e has ``data["e_ab"]``'s Beta (Uniform(0, 1) by default; :func:`prepare`). ``population="fixed"``: its
@@ -224,7 +229,8 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=False):
     mixture of the sideswipe and non-sideswipe mu/mu0 (both sites carry their
     laws, so the unused one is a pseudo-prior and the mixture weight is the
     likelihood ratio), and ``group_log_odds`` is kept to draw its group. ``learn_e``: e's
-    population is learned too (:func:`_learned_e`; ``e_prior="learned"``).
+    population is learned too: ``"learned"`` a Beta (:func:`_learned_e`), ``"bernstein"`` a Bernstein
+    mixture (:func:`_bernstein_e`); the ``e_prior`` of the same name.
     """
     import numpyro
     import numpyro.distributions as dist
@@ -248,7 +254,7 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=False):
     if learned:
         numpyro.factor("population", _learned_population(data, mu, u))
     if learn_e:
-        numpyro.factor("e_population", _learned_e(data, e))
+        numpyro.factor("e_population", (_bernstein_e if learn_e == "bernstein" else _learned_e)(data, e))
     mu_ns = 1.0 - (1.0 - MU_NS_LOW) * u
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
@@ -378,6 +384,67 @@ def _e_density_fn():
     return jax.jit(f)
 
 
+def bernstein_centre(a0, b0, n_basis=E_BASIS, floor=E_BASIS_FLOOR):
+    """Log weights of the Bernstein basis that approximate Beta(a0, b0): the Beta's mass on each
+    1/n_basis of [0, 1] (Petrone 1999's Bernstein polynomial prior), with ``floor`` of it spread evenly
+    so that no component's weight sits at log 0 (a tail component must still be reachable)."""
+    from scipy import stats
+
+    w = np.diff(stats.beta(a0, b0).cdf(np.linspace(0.0, 1.0, n_basis + 1)))
+    return np.log((1.0 - floor) * w / w.sum() + floor / n_basis)
+
+
+def _bernstein_e(data, e):
+    """log density of the tests' e under a Bernstein mixture population learned from them
+    (``e_prior="bernstein"``): f(e) = sum_j w_j Beta(e; j, J + 1 - j), J = :data:`E_BASIS`, w = softmax of
+    logits ``e_basis_logit`` ~ Normal(:func:`bernstein_centre` of the pooled group priors,
+    :data:`POPULATION_SD`).
+
+    Why (issue 11): at the mixed instrumentation a shared effect's size follows the shape assumed for e's
+    population (docs/criticism.md, sessions 18-19): Uniform(0, 1) biases it, the learned Beta covered but
+    did not mix, because its a = mean x concentration went to about 0.2 and the density spiked at e = 0.
+    This family takes the data's shape (a spike near 0, a uniform spread) with a bounded density
+    (at most J) and logits whose posterior is near Gaussian.
+    """
+    import numpyro
+    import numpyro.distributions as dist
+
+    logits = numpyro.sample("e_basis_logit", dist.Normal(data["e_basis_centre"], POPULATION_SD).to_event(1))
+    if n_pairs(data):
+        e = e[_population_rows(data)]
+    return _bernstein_density_fn()(logits, e)
+
+
+def bernstein_moments(logits):
+    """Mean and variance of the Bernstein mixture of weights softmax(``logits``) (numpy; :func:`_bernstein_e`)."""
+    w = np.exp(logits - np.max(logits))
+    w = w / w.sum()
+    j = np.arange(1, len(w) + 1)
+    a, b = j, len(w) + 1 - j
+    m_j = a / (a + b)
+    second = m_j * (a + 1) / (a + b + 1)  # E[e^2] of each component
+    mean = float(w @ m_j)
+    return mean, float(w @ second - mean**2)
+
+
+@functools.lru_cache(maxsize=1)
+def _bernstein_density_fn():
+    """:func:`_bernstein_e`'s density, jitted (why: :func:`_loglik_fn`)."""
+    import jax
+    import jax.numpy as jnp
+    from scipy.special import betaln
+
+    from .distributions import beta_logpdf
+
+    def f(logits, e):
+        j = np.arange(1.0, logits.shape[-1] + 1.0)  # numpy: the basis is fixed, its log B(a, b) on the host
+        a, b = j, logits.shape[-1] + 1.0 - j
+        comp = beta_logpdf(e[:, None], a, b, betaln(a, b))  # (tests, basis)
+        return jnp.sum(jax.nn.logsumexp(jax.nn.log_softmax(logits) + comp, -1))
+
+    return jax.jit(f)
+
+
 @functools.lru_cache(maxsize=1)
 def _population_density_fn():
     """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`)."""
@@ -405,6 +472,11 @@ def population_ab(samples, data):
         return np.tile([m * c, (1.0 - m) * c], (n, 1))
 
     e_ab = beta_ab("e_pop_logit_mean", "e_pop_log_conc") if "e_pop_logit_mean" in samples else data["e_ab"]
+    if "e_basis_logit" in samples:  # the Beta of the Bernstein population's moments at the median logits
+        logits = np.median(np.reshape(samples["e_basis_logit"], (-1, E_BASIS)), 0)
+        mean, var = bernstein_moments(logits)
+        c = mean * (1.0 - mean) / var - 1.0
+        e_ab = np.tile([mean * c, (1.0 - mean) * c], (n, 1))
     if "pop_logit_mean" not in samples:
         return e_ab, data["mu_ab"], data["ns_b"]
     return (e_ab, beta_ab("pop_logit_mean", "pop_log_conc"),
@@ -419,7 +491,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
     same size reuse it."""
     from numpyro.infer import MCMC, NUTS
 
-    learn_e = settings.e_prior == "learned"
+    learn_e = settings.e_prior if settings.e_prior in ("learned", "bernstein") else None
     # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
            settings.population, mixture, CONFIRM_THINNING, pairs, learn_e)

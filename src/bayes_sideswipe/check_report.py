@@ -302,9 +302,10 @@ def add_cli_arguments(p):
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
                    help="per-test mu/mu0: group populations learned from the tests, centred on the group priors "
                         "(learned, default; docs/criticism.md, issue 11) or the group priors themselves (fixed)")
-    p.add_argument("--e-prior", choices=("weak", "group", "learned"), default="weak",
+    p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="weak",
                    help="per-test e: Uniform(0, 1) (weak, default; issue 11), the group prior's Beta (group) or a "
-                        "Beta population learned from the tests (learned)")
+                        "Beta population learned from the tests (learned) or a Bernstein mixture learned from them "
+                        "(bernstein)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)

@@ -171,8 +171,9 @@ def add_cli_arguments(p):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
                    help="check's per-test mu/mu0: populations learned from the tests (default) or the group priors")
-    p.add_argument("--e-prior", choices=("weak", "group", "learned"), default="weak",
-                   help="check's per-test e: Uniform(0, 1) (default), the group prior's Beta or a learned population")
+    p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="weak",
+                   help="check's per-test e: Uniform(0, 1) (default), the group prior's Beta, a learned Beta "
+                        "population or a learned Bernstein mixture")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)

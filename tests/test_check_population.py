@@ -1,0 +1,38 @@
+"""The Bernstein mixture population of e (``e_prior="bernstein"``; issue 11): its centre, moments and density."""
+
+import numpy as np
+import pytest
+from scipy import integrate, stats
+
+from bayes_sideswipe import check as C
+
+
+@pytest.mark.parametrize("a0, b0", [(0.4, 2.7), (2.0, 5.0), (1.0, 1.0)])
+def test_the_centre_is_the_betas_mass_per_bin_with_a_floor(a0, b0):
+    logits = C.bernstein_centre(a0, b0)
+    w = np.exp(logits)
+    assert w.shape == (C.E_BASIS,) and w.sum() == pytest.approx(1.0)
+    assert w.min() >= C.E_BASIS_FLOOR / C.E_BASIS * (1 - 1e-12)  # every component reachable
+    mass = np.diff(stats.beta(a0, b0).cdf(np.linspace(0, 1, C.E_BASIS + 1)))
+    np.testing.assert_allclose(w, (1 - C.E_BASIS_FLOOR) * mass + C.E_BASIS_FLOOR / C.E_BASIS)
+    if a0 == b0 == 1.0:  # Uniform(0, 1) is the equal-weight mixture exactly
+        np.testing.assert_allclose(w, 1.0 / C.E_BASIS)
+
+
+def test_density_integrates_to_one_and_its_moments_are_bernstein_moments():
+    logits = np.random.default_rng(0).normal(size=C.E_BASIS)
+    density = C._bernstein_density_fn()
+
+    def f(e):
+        return float(np.exp(density(logits, np.array([e]))))
+
+    total = integrate.quad(f, 0, 1)[0]
+    mean = integrate.quad(lambda e: e * f(e), 0, 1)[0]
+    second = integrate.quad(lambda e: e * e * f(e), 0, 1)[0]
+    assert total == pytest.approx(1.0, abs=1e-9)
+    m, v = C.bernstein_moments(logits)
+    assert m == pytest.approx(mean, abs=1e-9)
+    assert v == pytest.approx(second - mean**2, abs=1e-9)
+    # The density of several tests is the sum of their log densities.
+    e = np.array([0.05, 0.3, 0.9])
+    assert float(density(logits, e)) == pytest.approx(sum(np.log(f(x)) for x in e))
