@@ -36,3 +36,18 @@ def test_density_integrates_to_one_and_its_moments_are_bernstein_moments():
     # The density of several tests is the sum of their log densities.
     e = np.array([0.05, 0.3, 0.9])
     assert float(density(logits, e)) == pytest.approx(sum(np.log(f(x)) for x in e))
+
+
+def test_population_ab_of_bernstein_draws_is_the_moment_matched_beta():
+    """The score tests' e precision (population_ab) takes the Beta with the mixture's mean and variance at
+    the median logits."""
+    logits = C.bernstein_centre(0.4, 2.7) + np.array([0.5, 0, -0.3, 0, 0.2, 0, 0, -1.0])
+    draws = logits + 0.01 * np.random.default_rng(1).standard_normal((2, 300, C.E_BASIS))
+    data = {"sideswipe": np.array([True, False, True]), "e_ab": np.ones((3, 2)), "mu_ab": np.ones((3, 2)),
+            "ns_b": np.ones(3)}
+    e_ab, mu_ab, ns_b = C.population_ab({"e_basis_logit": draws}, data)
+    mean, var = C.bernstein_moments(np.median(draws.reshape(-1, C.E_BASIS), 0))
+    a, b = e_ab[0]
+    assert e_ab.shape == (3, 2) and np.all(e_ab == e_ab[0])
+    assert a / (a + b) == pytest.approx(mean) and a * b / ((a + b) ** 2 * (a + b + 1)) == pytest.approx(var)
+    assert mu_ab is data["mu_ab"] and ns_b is data["ns_b"]  # mu/mu0 not learned here: the group priors
