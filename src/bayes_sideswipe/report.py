@@ -307,7 +307,8 @@ def make_figures(rec, folder, *, reference=None, reference_label="reference"):
     for name, make in makers.items():
         fig = make()
         out[name] = folder / f"{name}.png"
-        fig.savefig(out[name], dpi=DPI)
+        # zlib level 1: the PNGs are a few per cent larger, their encoding (a tenth of the report's time) a quarter
+        fig.savefig(out[name], dpi=DPI, pil_kwargs={"compress_level": 1})
     return out
 
 
@@ -329,8 +330,9 @@ def _fig_speeds(rec, reference, reference_label):
         left = min(x.min(), *marks) - 0.15 * span
         right = max(x.max(), *marks) + 0.15 * span
         left, right = max(left, prior_lo - 0.02 * span), min(right, prior_hi + 0.02 * span)
-        ax.hist(x, bins=50, range=(left, right), density=True, color="tab:blue", alpha=0.55,
-                label=f"posterior ({x.size} draws)")
+        # stairs: one artist where ax.hist draws 50 bars (each laid out and drawn; issue 12)
+        counts, edges = np.histogram(x, bins=50, range=(left, right), density=True)
+        ax.stairs(counts, edges, fill=True, color="tab:blue", alpha=0.55, label=f"posterior ({x.size} draws)")
         ax.axvspan(lo90, hi90, color="tab:blue", alpha=0.12, label=f"90 % interval {lo90:.1f} to {hi90:.1f} km/h")
         ax.axvline(median, color="tab:blue", lw=2, label=f"posterior median {median:.1f} km/h")
         ax.hlines(1 / (prior_hi - prior_lo), max(left, prior_lo), min(right, prior_hi), color="0.3", ls=":", lw=1.5,
@@ -448,16 +450,16 @@ def _fig_collision(rec):
         # A point mass (mu = mu0 under the non-sideswipe group: exactly 100 %)
         # has no density: draw the continuous part, scaled to its share, and
         # say how much probability sits on the point.
-        for draws, kw in ((prior, dict(histtype="step", color="0.35", lw=1.5, label="prior (case bounds)")),
-                          (post, dict(color="tab:blue", alpha=0.55, label="posterior"))):
+        for draws, kw in ((prior, dict(fill=False, color="0.35", lw=1.5, label="prior (case bounds)")),
+                          (post, dict(fill=True, color="tab:blue", alpha=0.55, label="posterior"))):
             atom = np.isclose(draws, 1.0 * scale, rtol=0, atol=1e-12) if site == "mu_frac" else np.zeros(draws.size, bool)
             cont = draws[~atom]
             if cont.size:
                 w = np.full(cont.size, 1.0 / (draws.size * (hi - lo) / 40))
-                ax.hist(cont, bins=40, range=(lo, hi), weights=w, **kw)
+                ax.stairs(*np.histogram(cont, bins=40, range=(lo, hi), weights=w), **kw)  # one artist (as above)
             if atom.any():
                 ax.annotate(f"{kw['label'].split(' ')[0]}: P(μ/μ₀ = 100 %) = {atom.mean():.2f}",
-                            xy=(hi, 0), xytext=(0.04, 0.85 if kw.get('histtype') else 0.72),
+                            xy=(hi, 0), xytext=(0.04, 0.72 if kw["fill"] else 0.85),
                             textcoords="axes fraction", ha="left", fontsize=7.5, color=kw["color"],
                             arrowprops=dict(arrowstyle="->", color=kw["color"], lw=1))
         med = np.median(post)
