@@ -4,6 +4,9 @@ Reconstructs ``cases/pickup_crossover.yaml`` once, then times ``write_outputs`` 
 first call also imports matplotlib and typst) and each of its steps alone: the posterior netCDF, every
 figure (drawing and PNG), the report data and the typst PDF. Run: ``.venv/bin/python bench/bench_report.py``
 (``--profile`` adds cProfile's top 25 by cumulative time of one ``write_outputs``).
+
+Session 20, nothing else running: 3.2 s a call (0.2 netCDF, 0.4-0.9 per figure, typst 0.02); the figures'
+constrained layout is 1.1 s of their 2.5 s (``layout=None`` would need hand-set margins for the outside legends).
 """
 
 import argparse
@@ -45,7 +48,7 @@ def main():
                   "scene": lambda: report._fig_scene(rec)}
         for name in report._figures(rec):
             t_draw, fig = timed(makers[name])
-            t_png, _ = timed(lambda: fig.savefig(folder / f"{name}.png", dpi=report.DPI))
+            t_png, _ = timed(lambda: fig.savefig(folder / f"{name}.png", **report.PNG_OPTIONS))
             print(f"  figure {name:<21}: draw {t_draw:5.2f} s, PNG {t_png:5.2f} s")
         figures = {f: f"{f}.png" for f in report._figures(rec)}
         t, _ = timed(lambda: report.report_data(rec, resolved_case={}, prov=prov, reference={},

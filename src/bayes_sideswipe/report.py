@@ -50,6 +50,8 @@ STATUS_NOT_VALIDATED = "SOUND IN ITS MODEL — NOT VALIDATED ON REAL CRASHES"
 
 FIGURES = ("speeds", "collision_parameters", "rank", "pair", "evidence")
 DPI = 150
+# zlib level 1: the PNGs are a few per cent larger, their encoding (a tenth of the report's time) a quarter
+PNG_OPTIONS = {"dpi": DPI, "pil_kwargs": {"compress_level": 1}}
 
 # Display of each evidence kind: (scale from SI, unit, decimals).
 _KIND_DISPLAY = {
@@ -307,8 +309,7 @@ def make_figures(rec, folder, *, reference=None, reference_label="reference"):
     for name, make in makers.items():
         fig = make()
         out[name] = folder / f"{name}.png"
-        # zlib level 1: the PNGs are a few per cent larger, their encoding (a tenth of the report's time) a quarter
-        fig.savefig(out[name], dpi=DPI, pil_kwargs={"compress_level": 1})
+        fig.savefig(out[name], **PNG_OPTIONS)
     return out
 
 
