@@ -51,3 +51,24 @@ def test_population_ab_of_bernstein_draws_is_the_moment_matched_beta():
     assert e_ab.shape == (3, 2) and np.all(e_ab == e_ab[0])
     assert a / (a + b) == pytest.approx(mean) and a * b / ((a + b) ** 2 * (a + b + 1)) == pytest.approx(var)
     assert mu_ab is data["mu_ab"] and ns_b is data["ns_b"]  # mu/mu0 not learned here: the group priors
+
+
+def test_the_bernstein_population_is_the_models_e_factor():
+    """e_prior="bernstein" puts the logits' site and its density of the tests' e in the model (and nothing
+    of it under the other e priors, whose data and compiled fits stay as they were)."""
+    import numpyro
+    from numpyro import handlers
+
+    from bayes_sideswipe import synthetic
+
+    records, _ = synthetic.generate(12, seed=3, nuisance="off")
+    data, _ = C.prepare(records, C.Settings(e_prior="bernstein"))
+    np.testing.assert_allclose(data["e_basis_centre"], C.bernstein_centre(*data["e_centre"]))
+    assert "e_basis_centre" not in C.prepare(records, C.Settings(e_prior="learned"))[0]
+    with numpyro.validation_enabled():
+        tr = handlers.trace(handlers.seed(C.model, 0)).get_trace(data, (), "learned", learn_e="bernstein")
+    logits, e = tr["e_basis_logit"]["value"], tr["e"]["value"]
+    assert logits.shape == (C.E_BASIS,)
+    assert float(tr["e_population"]["fn"].log_factor) == pytest.approx(float(C._bernstein_density_fn()(logits, e)))
+    other = handlers.trace(handlers.seed(C.model, 0)).get_trace(data, (), "learned", learn_e="learned")
+    assert "e_basis_logit" not in other and "e_pop_logit_mean" in other
