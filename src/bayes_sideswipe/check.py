@@ -419,12 +419,17 @@ def bernstein_moments(logits):
     """Mean and variance of the Bernstein mixture of weights softmax(``logits``) (numpy; :func:`_bernstein_e`)."""
     w = np.exp(logits - np.max(logits))
     w = w / w.sum()
-    j = np.arange(1, len(w) + 1)
-    a, b = j, len(w) + 1 - j
+    a, b = _bernstein_basis(len(w))
     m_j = a / (a + b)
     second = m_j * (a + 1) / (a + b + 1)  # E[e^2] of each component
     mean = float(w @ m_j)
     return mean, float(w @ second - mean**2)
+
+
+def _bernstein_basis(n_basis):
+    """(a, b) of the Bernstein basis Beta(j, n_basis + 1 - j), j = 1..n_basis (numpy floats)."""
+    j = np.arange(1.0, n_basis + 1.0)
+    return j, n_basis + 1.0 - j
 
 
 @functools.lru_cache(maxsize=1)
@@ -437,8 +442,7 @@ def _bernstein_density_fn():
     from .distributions import beta_logpdf
 
     def f(logits, e):
-        j = np.arange(1.0, logits.shape[-1] + 1.0)  # numpy: the basis is fixed, its log B(a, b) on the host
-        a, b = j, logits.shape[-1] + 1.0 - j
+        a, b = _bernstein_basis(logits.shape[-1])  # numpy: the basis is fixed, its log B(a, b) on the host
         comp = beta_logpdf(e[:, None], a, b, betaln(a, b))  # (tests, basis)
         return jnp.sum(jax.nn.logsumexp(jax.nn.log_softmax(logits) + comp, -1))
 
@@ -466,17 +470,19 @@ def population_ab(samples, data):
     mu/mu0 (or e) population was learned, its posterior medians."""
     n = len(data["sideswipe"])
 
-    def beta_ab(logit_mean, log_conc):
-        m = 1.0 / (1.0 + np.exp(-np.median(samples[logit_mean])))
-        c = np.exp(np.median(samples[log_conc]))
+    def tiled(m, c):  # Beta(mean m, concentration c) for every test
         return np.tile([m * c, (1.0 - m) * c], (n, 1))
 
-    e_ab = beta_ab("e_pop_logit_mean", "e_pop_log_conc") if "e_pop_logit_mean" in samples else data["e_ab"]
-    if "e_basis_logit" in samples:  # the Beta of the Bernstein population's moments at the median logits
-        logits = np.median(np.reshape(samples["e_basis_logit"], (-1, E_BASIS)), 0)
-        mean, var = bernstein_moments(logits)
-        c = mean * (1.0 - mean) / var - 1.0
-        e_ab = np.tile([mean * c, (1.0 - mean) * c], (n, 1))
+    def beta_ab(logit_mean, log_conc):
+        return tiled(1.0 / (1.0 + np.exp(-np.median(samples[logit_mean]))), np.exp(np.median(samples[log_conc])))
+
+    if "e_pop_logit_mean" in samples:
+        e_ab = beta_ab("e_pop_logit_mean", "e_pop_log_conc")
+    elif "e_basis_logit" in samples:  # the Beta of the Bernstein population's moments at the median logits
+        mean, var = bernstein_moments(np.median(np.reshape(samples["e_basis_logit"], (-1, E_BASIS)), 0))
+        e_ab = tiled(mean, mean * (1.0 - mean) / var - 1.0)
+    else:
+        e_ab = data["e_ab"]
     if "pop_logit_mean" not in samples:
         return e_ab, data["mu_ab"], data["ns_b"]
     return (e_ab, beta_ab("pop_logit_mean", "pop_log_conc"),
