@@ -5,7 +5,7 @@ first call also imports matplotlib and typst) and each of its steps alone: the p
 figure (drawing and PNG), the report data and the typst PDF. Run: ``.venv/bin/python bench/bench_report.py``
 (``--profile`` adds cProfile's top 25 by cumulative time of one ``write_outputs``).
 
-Session 20, nothing else running: 3.2 s a call (0.2 netCDF, 0.4-0.9 per figure, typst 0.02); the figures'
+Session 20, nothing else running: 2.9-3.2 s a call (0.2 netCDF, 0.4-0.9 per figure, typst 0.02); the figures'
 constrained layout is 1.1 s of their 2.5 s (``layout=None`` would need hand-set margins for the outside legends).
 """
 
@@ -42,21 +42,15 @@ def main():
         prov = report.provenance(rec, "bench")
         t, _ = timed(lambda: report._write_posterior(rec.datatree, folder / "p.nc", prov))
         print(f"  posterior netCDF : {t:5.2f} s")
-        makers = {"speeds": lambda: report._fig_speeds(rec, {}, "reference"),
-                  "collision_parameters": lambda: report._fig_collision(rec), "rank": lambda: report._fig_rank(rec),
-                  "pair": lambda: report._fig_pair(rec), "evidence": lambda: report._fig_evidence(rec),
-                  "scene": lambda: report._fig_scene(rec)}
-        for name in report._figures(rec):
-            t_draw, fig = timed(makers[name])
+        for name, make in report.figure_makers(rec).items():
+            t_draw, fig = timed(make)
             t_png, _ = timed(lambda: fig.savefig(folder / f"{name}.png", **report.PNG_OPTIONS))
             print(f"  figure {name:<21}: draw {t_draw:5.2f} s, PNG {t_png:5.2f} s")
         figures = {f: f"{f}.png" for f in report._figures(rec)}
         t, _ = timed(lambda: report.report_data(rec, resolved_case={}, prov=prov, reference={},
                                                 reference_label="reference", figures=figures))
         print(f"  report data      : {t:5.2f} s")
-        report.write_outputs(rec, out, resolved_case={}, command="bench")
-        src = folder / "report.typ"
-        t, _ = timed(lambda: report._compile_pdf(src, folder / "again.pdf"))
+        t, _ = timed(lambda: report._compile_pdf(folder / "report.typ", folder / "again.pdf"))  # written above
         print(f"  typst PDF        : {t:5.2f} s")
         if a.profile:
             prof = cProfile.Profile()

@@ -296,6 +296,16 @@ def _figures(rec):
 def make_figures(rec, folder, *, reference=None, reference_label="reference"):
     """Write the PNG figures into ``folder`` (:func:`_figures`); returns ``{name: Path}``."""
     folder = Path(folder)
+    out = {}
+    for name, make in figure_makers(rec, reference=reference, reference_label=reference_label).items():
+        fig = make()
+        out[name] = folder / f"{name}.png"
+        fig.savefig(out[name], **PNG_OPTIONS)
+    return out
+
+
+def figure_makers(rec, *, reference=None, reference_label="reference"):
+    """``{name: function returning its Figure}`` of :func:`_figures` (``make_figures``; ``bench/bench_report.py``)."""
     makers = {
         "speeds": lambda: _fig_speeds(rec, reference or {}, reference_label),
         "collision_parameters": lambda: _fig_collision(rec),
@@ -304,13 +314,7 @@ def make_figures(rec, folder, *, reference=None, reference_label="reference"):
         "evidence": lambda: _fig_evidence(rec),
         "scene": lambda: _fig_scene(rec),
     }
-    makers = {k: v for k, v in makers.items() if k in _figures(rec)}
-    out = {}
-    for name, make in makers.items():
-        fig = make()
-        out[name] = folder / f"{name}.png"
-        fig.savefig(out[name], **PNG_OPTIONS)
-    return out
+    return {k: v for k, v in makers.items() if k in _figures(rec)}
 
 
 def _fig_speeds(rec, reference, reference_label):
