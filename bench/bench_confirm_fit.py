@@ -34,13 +34,14 @@ def main():
     p.add_argument("--nuisance", default="off", choices=synthetic.NUISANCES)
     p.add_argument("--e-prior", default="weak", choices=C.E_PRIORS)
     p.add_argument("--population", default="learned", choices=C.POPULATIONS)
+    p.add_argument("--channels", default="normal", choices=C.CHANNELS)
     p.add_argument("--drop-outlier", action="store_true")
     p.add_argument("--true-d", action="store_true")
     a = p.parse_args()
     C.CONFIRM_THINNING = a.thinning
     effect = E.load_effects([a.effect])[0]
     job = sweep.Job(effect.name, 1.0, a.seed, user="", nuisance=a.nuisance, level=a.level, e_prior=a.e_prior,
-                    population=a.population)
+                    population=a.population, channels=a.channels)
     records, truth_params, settings, truth = sweep.job_database(job, {effect.name: effect})
     tests = truth["tests"]
     if a.true_d:
@@ -52,7 +53,7 @@ def main():
     t = time.perf_counter()
     fit = C.fit(data, fitted, settings)
     what = "base fit" if a.base else f"thinning {a.thinning}"
-    print(f"{effect.name} seed {a.seed} {a.level}/{a.nuisance}/e {a.e_prior}/mu {a.population} {what}"
+    print(f"{effect.name} seed {a.seed} {a.level}/{a.nuisance}/e {a.e_prior}/mu {a.population}/{a.channels} {what}"
           f"{', outlier dropped' if a.drop_outlier else ''}{', true d' if a.true_d else ''}: "
           f"{time.perf_counter() - t:.1f} s (compile included)")
     print("gate:", C.diagnostics_problems(fit) or "passes")

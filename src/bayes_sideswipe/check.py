@@ -46,6 +46,7 @@ K_PRIOR = (1.45, 0.12, 1.0, 1.9)  # radius of gyration (m) when a record has no 
 POPULATION_SD = 1.0  # sd of the hyperpriors about the group priors (logit mean, log concentration, log b)
 E_BASIS = 8  # Bernstein basis size of e_prior="bernstein" (Beta(j, E_BASIS + 1 - j), j = 1..E_BASIS; _bernstein_e)
 E_BASIS_FLOOR = 0.05  # share of a uniform spread over the basis in the centre of its weights (no weight near 0)
+CHANNEL_DF = 5.0  # degrees of freedom of channels="student" (sd = the stated sigma; see channel_scale)
 
 
 @dataclass(frozen=True)
@@ -65,10 +66,13 @@ class Settings:
     e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)), "group" (the group prior's Beta), "learned"
     # (a Beta population learned from the tests, :func:`_learned_e`) or "bernstein" (a Bernstein mixture
     # population learned from them, :func:`_bernstein_e`); see prepare
+    channels: str = "normal"  # each measured value about its prediction: "normal" (sd sigma) or "student"
+    # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale)
 
 
 POPULATIONS = ("fixed", "learned")
 E_PRIORS = ("weak", "group", "learned", "bernstein")
+CHANNELS = ("normal", "student")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
 
@@ -98,6 +102,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         raise InputError(f"{source}: column 'group': unknown group(s) {unknown}; expected sideswipe or non_sideswipe")
     if settings.e_prior not in E_PRIORS:
         raise InputError(f"e_prior: expected one of {E_PRIORS}, got {settings.e_prior!r}")
+    if settings.channels not in CHANNELS:
+        raise InputError(f"channels: expected one of {CHANNELS}, got {settings.channels!r}")
     gidx = np.asarray([0 if g == "sideswipe" else 1 for g in arrays["group"]])
     table = {q: np.asarray([ab["sideswipe"][q], ab["non_sideswipe"][q]]) for q in ("e", "mu_frac")}
     # e is weak by default (issue 11): the group Betas, fitted to the paper's tests, pulled each
@@ -131,6 +137,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     }
     if settings.e_prior == "bernstein":  # only then: the other settings' data (and compiled fits) stay as they were
         model_data["e_basis_centre"] = bernstein_centre(*e_centre)
+    if settings.channels == "student":  # its presence switches every channel density (model, criticise, score tests)
+        model_data["channel_df"] = np.asarray(CHANNEL_DF)
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
     return model_data, meta
 
@@ -280,7 +288,11 @@ def _loglik_fn(effects, mixture):
     def f(data, e, mu, mu_ns, phi, k, d, flat):
         def loglik(mu_frac):  # per test
             pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat), n_pairs(data))
-            return jnp.sum(data["mask"] * dist.Normal(pred, data["sigma"]).log_prob(data["obs"]), -1)
+            if "channel_df" in data:
+                law = dist.StudentT(data["channel_df"], pred, channel_scale(data))
+            else:
+                law = dist.Normal(pred, data["sigma"])
+            return jnp.sum(data["mask"] * law.log_prob(data["obs"]), -1)
 
         if not mixture:
             return jnp.sum(loglik(jnp.where(data["sideswipe"], mu, mu_ns))), None
@@ -290,6 +302,19 @@ def _loglik_fn(effects, mixture):
         return jnp.sum(jnp.where(data["open_group"], ll_open, jnp.where(data["sideswipe"], ll_s, ll_ns))), log_odds
 
     return jax.jit(f)
+
+
+def channel_scale(data):
+    """The channels' scale: sigma, or for Student-t channels the scale whose sd is sigma (``sqrt((nu-2)/nu)``).
+
+    A measured value's stated sigma keeps its meaning (the sd of its error) under either law; the t's
+    heavier tails let one outlying test (the off-model suite has one per database) pull the shared
+    effect parameters less (issue 11: the marker offset's misses, docs/criticism.md).
+    """
+    if "channel_df" not in data:
+        return data["sigma"]
+    nu = data["channel_df"]
+    return data["sigma"] * ((nu - 2.0) / nu) ** 0.5
 
 
 def _learned_population(data, mu, u):
@@ -500,7 +525,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
     learn_e = settings.e_prior if settings.e_prior in ("learned", "bernstein") else None
     # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population, mixture, CONFIRM_THINNING, pairs, learn_e)
+           settings.population, mixture, CONFIRM_THINNING, pairs, learn_e, settings.channels)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
@@ -674,8 +699,8 @@ def _predict_draws(effects):
 def criticise(data, effects, samples, diverging=0):
     """Everything :class:`Fit` holds, from posterior draws."""
     from numpyro.diagnostics import summary
+    from scipy import stats
     from scipy.special import logsumexp
-    from scipy.stats import norm
 
     flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
     phi = local_params(flat["phi_z"], data["phi_nom"][None], data["phi_sd"][None])
@@ -686,7 +711,11 @@ def criticise(data, effects, samples, diverging=0):
                                                      pairs_of(data)))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
     zs = (obs[None] - pred) / sigma[None]
-    ll_c = np.where(mask[None], -0.5 * zs**2 - np.log(sigma[None]) - 0.5 * math.log(2 * math.pi), 0.0)
+    # The channel law standardised: Normal, or Student-t in units of its scale (channel_scale)
+    law = stats.t(data["channel_df"]) if "channel_df" in data else stats.norm()
+    scale = channel_scale(data)
+    ts = zs * (sigma / scale)[None]
+    ll_c = np.where(mask[None], law.logpdf(ts) - np.log(scale[None]), 0.0)
     loglik = ll_c.sum(-1)  # (S, n)
     # Leave one *measurement* out: is each measured value predicted by the test's other
     # measurements and the population? (Leaving a whole test out would send its own
@@ -697,18 +726,18 @@ def criticise(data, effects, samples, diverging=0):
     lw, khat = _psis(-items)
     elpd_i = logsumexp(lw + items, axis=1)
     w = np.exp(lw)
-    z_items = zs[:, ii, cc].T  # (items, S)
+    t_items = ts[:, ii, cc].T  # (items, S)
     pred_items = pred[:, ii, cc].T
     loo_pit = np.full((n, C), np.nan)
-    loo_pit[ii, cc] = np.sum(w * norm.cdf(z_items), axis=1)
+    loo_pit[ii, cc] = np.sum(w * law.cdf(t_items), axis=1)
     mean_loo = np.sum(w * pred_items, axis=1)
     var_loo = np.sum(w * (pred_items - mean_loo[:, None]) ** 2, axis=1)
     z_loo = np.full((n, C), np.nan)
     z_loo[ii, cc] = (obs[ii, cc] - mean_loo) / np.sqrt(sigma[ii, cc] ** 2 + var_loo)
-    ppc = norm.cdf(zs).mean(0)
+    ppc = law.cdf(ts).mean(0)
     ppc_p = 2 * np.minimum(ppc, 1 - ppc)
     rng = np.random.default_rng(0)
-    rep = pred + sigma[None] * rng.standard_normal(pred.shape)
+    rep = pred + scale[None] * law.rvs(size=pred.shape, random_state=rng)
     interval = np.stack([np.quantile(rep, 0.05, axis=0), np.quantile(rep, 0.95, axis=0)], -1)
     ppc_p[~mask] = np.nan
     # phi_z, d_z: prior-only where phi or d is fixed; sideswipe_z: a group drawn from the (diagnosed) continuous sites
@@ -887,9 +916,25 @@ def _jacobians(data, base_effects, current, candidate, theta):
         jb = np.concatenate([jb, pb.reshape(2 * n_p, C, -1)])
         blocks += [(list(rows), J.reshape(2 * C, 10)) for rows, J in zip(pair_index(theta.shape[0], n_p), pt)]
     scale = data["mask"] / data["sigma"]
-    r = (data["obs"] - pred) * scale
+    r = np.where(data["mask"] > 0, (data["obs"] - pred) * scale, 0.0)
+    if "channel_df" in data:  # Student-t channels: the score and information of its location (channel_scale)
+        r, info = _student_score(r, float(data["channel_df"]))
+        scale = scale * math.sqrt(info)
     blocks = [(rows, J * scale[rows].reshape(-1)[:, None]) for rows, J in blocks]  # J's rows: (vehicle, channel)
     return r, blocks, jb * scale[..., None]
+
+
+def _student_score(r, nu):
+    """Pseudo-residuals and Fisher information (per unit sigma^-2) of Student-t channels with sd sigma.
+
+    A value's log density ``-(nu + 1)/2 log(1 + r^2/(nu - 2))`` in its standardised residual r has
+    score ``psi(r) = (nu + 1) r / (nu - 2 + r^2)`` (per sigma) and expected information
+    ``c = nu (nu + 1) / ((nu + 3)(nu - 2))``. With the Jacobians scaled by sqrt(c) and r replaced by
+    psi(r)/sqrt(c), the Normal-channel formulas of :func:`score_tests` give the t's score statistic
+    (U = J' psi, information c J'MJ): an outlying value enters with its bounded psi.
+    """
+    c = nu * (nu + 1.0) / ((nu + 3.0) * (nu - 2.0))
+    return (nu + 1.0) * r / (nu - 2.0 + r**2) / math.sqrt(c), c
 
 
 def _efficient(blocks, Jb, prec):

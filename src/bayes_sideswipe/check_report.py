@@ -306,6 +306,9 @@ def add_cli_arguments(p):
                    help="per-test e: Uniform(0, 1) (weak, default; issue 11), the group prior's Beta (group) or a "
                         "Beta population learned from the tests (learned) or a Bernstein mixture learned from them "
                         "(bernstein)")
+    p.add_argument("--channels", choices=("normal", "student"), default="normal",
+                   help="each measured value about its prediction: Normal with its sigma (default) or Student-t "
+                        "(5 df) with that sd, heavier-tailed so one outlying test weighs less")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)
@@ -328,7 +331,7 @@ def run_cli(args):
         records, source = load_barrier_tests(), "shipped IIHS barrier tests (Appendix 2, Part 1)"
     given = {k: getattr(args, k) for k in ("chains", "warmup", "draws", "max_effects") if getattr(args, k) is not None}
     settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), population=args.population,
-                        e_prior=args.e_prior, **given)
+                        e_prior=args.e_prior, channels=args.channels, **given)
     report = run_check(records, candidates, settings, source=source, progress=not args.no_progress,
                        log=lambda m: print(m, file=sys.stderr))
     print(format_check(report))

@@ -29,12 +29,13 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "flagged", "first",
-           "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason", "tried",
-           "elpd_diff", "elpd_diff_se", "seconds")
+COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "flagged",
+           "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason",
+           "tried", "elpd_diff", "elpd_diff_se", "sizes", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
-# difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line.
-SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried"))
+# difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line;
+# "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth.
+SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +55,7 @@ class Job:
     draws: int = 750
     population: str = "learned"  # check.Settings.population
     e_prior: str = "weak"  # check.Settings.e_prior
+    channels: str = "normal"  # check.Settings.channels
 
 
 def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
@@ -82,7 +84,8 @@ def job_database(job, by_name):
     records, truth = synthetic.generate(job.n_tests, effects=hidden[0], effect_params=hidden[1], level=job.level,
                                         seed=100 + job.seed, nuisance=job.nuisance, pairs=job.pairs)
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
-                          warmup=job.warmup, draws=job.draws, population=job.population, e_prior=job.e_prior)
+                          warmup=job.warmup, draws=job.draws, population=job.population, e_prior=job.e_prior,
+                          channels=job.channels)
     return records, truth_params, settings, truth
 
 
@@ -105,13 +108,16 @@ def sweep_task(job):
                              for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
         return {"effect": job.effect, "size": job.size, "seed": job.seed, "level": job.level, "pairs": job.pairs,
                 "nuisance": job.nuisance, "population": job.population, "e_prior": job.e_prior,
-                "flagged": bool(rep["base"]["fails"]), "first": step["ranking"][0]["effect"] == job.effect,
+                "channels": job.channels, "flagged": bool(rep["base"]["fails"]),
+                "first": step["ranking"][0]["effect"] == job.effect,
                 "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
                 "rmse_after": float(step["rmse_after"]),
                 "diagnostics_ok": not rep["base_diagnostics"] and not step["diagnostics"],
                 "reason": str(rep["conclusion"].get("reason", "")), "tried": step["effect"],
                 "elpd_diff": float(step["elpd_diff"]), "elpd_diff_se": float(step["elpd_diff_se"]),
+                "sizes": "; ".join(f"{k.split('.')[1]} {v['median']:.4g} [{v['eti90'][0]:.4g}, {v['eti90'][1]:.4g}]"
+                                   for k, v in step["effect_sizes"].items()),
                 "seconds": time.perf_counter() - t0}
 
 
@@ -174,6 +180,8 @@ def add_cli_arguments(p):
     p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="weak",
                    help="check's per-test e: Uniform(0, 1) (default), the group prior's Beta, a learned Beta "
                         "population or a learned Bernstein mixture")
+    p.add_argument("--channels", choices=("normal", "student"), default="normal",
+                   help="check's channel law: Normal (default) or Student-t with 5 df (check.Settings.channels)")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
@@ -188,7 +196,8 @@ def run_cli(args):
     job_list = jobs(args.effects.split(","), [float(s) for s in args.sizes.split(",")], args.seeds,
                     first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, pairs=args.pairs,
                     level=args.level, nuisance=args.nuisance, chains=args.chains, warmup=args.warmup,
-                    draws=args.draws, population=args.population, e_prior=args.e_prior)
+                    draws=args.draws, population=args.population, e_prior=args.e_prior,
+                    channels=args.channels)
     t0 = time.perf_counter()
     done = []
 

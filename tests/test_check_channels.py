@@ -1,0 +1,101 @@
+"""Student-t channels (``channels="student"``; issue 11): one density in the model, the criticism and the
+score tests. No sampling: draws from the model's prior stand in for a posterior."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate, stats
+
+from bayes_sideswipe import check as C
+from bayes_sideswipe.errors import InputError
+
+
+def _t(nu, loc, sd):  # scipy's Student-t with sd (not scale) sd
+    return stats.t(nu, loc=loc, scale=sd * math.sqrt((nu - 2) / nu))
+
+
+def test_student_score_is_the_t_location_score_with_unit_variance():
+    nu, sigma = C.CHANNEL_DF, 0.7
+    r = np.linspace(-8.0, 8.0, 33)
+    psi, c = C._student_score(r, nu)
+    h = 1e-6  # d/d(prediction) of the log density, times sigma, is sqrt(c) * psi
+    y = r * sigma
+    grad = (_t(nu, h, sigma).logpdf(y) - _t(nu, -h, sigma).logpdf(y)) / (2 * h)
+    np.testing.assert_allclose(grad * sigma, math.sqrt(c) * psi, rtol=1e-6, atol=1e-9)
+    # the pseudo-residual has variance 1 under its own law (c is the Fisher information per sigma^-2)
+    law = _t(nu, 0.0, 1.0)
+    var = integrate.quad(lambda x: C._student_score(np.array(x), nu)[0] ** 2 * law.pdf(x), -np.inf, np.inf)[0]
+    assert var == pytest.approx(1.0, rel=1e-8)
+    assert np.abs(psi).max() < np.abs(r).max() / 4  # an outlying value's pull is bounded
+    # Normal channels are the limit: psi -> r and c -> 1
+    psi_big, c_big = C._student_score(r, 1e7)
+    np.testing.assert_allclose(psi_big, r, rtol=1e-4, atol=1e-6)
+    assert c_big == pytest.approx(1.0, abs=1e-6)
+
+
+def _prior_draws(data, n_draws=60):
+    """Site values of the model (learned populations) under its prior, as (2 chains, draws) samples."""
+    import jax
+    from numpyro.infer import Predictive
+
+    sites = ("e", "mu_frac", "mu_ns_u", "phi_z", "k", "d_z")
+    draws = Predictive(C.model, num_samples=n_draws, return_sites=sites)(jax.random.PRNGKey(0), data, (), "learned")
+    return {k: np.asarray(draws[k]).reshape((2, n_draws // 2, -1)) for k in sites}
+
+
+@pytest.fixture(scope="module")
+def records():
+    from bayes_sideswipe import synthetic
+
+    return synthetic.generate(10, seed=5, nuisance="off", level="mixed")[0]
+
+
+def test_criticism_and_model_use_the_same_channel_density(records):
+    """criticise's per-test log likelihood (scipy) is the model's (numpyro's Normal or StudentT) at each draw."""
+    totals = {}
+    for channels in C.CHANNELS:
+        data, _ = C.prepare(records, C.Settings(channels=channels))
+        assert ("channel_df" in data) == (channels == "student")
+        samples = _prior_draws(data)
+        fit = C.criticise(data, (), samples)
+        flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
+        loglik = C._loglik_fn((), False)
+        for s in (0, 17, 59):
+            mu_ns = 1.0 - (1.0 - C.MU_NS_LOW) * flat["mu_ns_u"][s]
+            phi = C.local_params(flat["phi_z"][s], data["phi_nom"], data["phi_sd"])
+            d = C.local_params(flat["d_z"][s], data["d_nom"], data["d_sd"])
+            total, _ = loglik(data, flat["e"][s], flat["mu_frac"][s], mu_ns, phi, flat["k"][s], d, {})
+            assert fit.loglik[s].sum() == pytest.approx(float(total), rel=1e-10)
+        assert np.all((fit.loo_pit[np.isfinite(fit.loo_pit)] >= 0) & (fit.loo_pit[np.isfinite(fit.loo_pit)] <= 1))
+        totals[channels] = fit.loglik.sum()
+    assert totals["normal"] != pytest.approx(totals["student"])  # the switch changes the density
+
+
+def test_score_is_the_gradient_of_the_student_log_likelihood(records):
+    """sum J_beta' r of the score tests (t channels) is d/d(beta) of the t log likelihood at the candidate's null,
+    the per-test parameters held (finite differences through :func:`check.predictions`)."""
+    from bayes_sideswipe import effects as E
+
+    cand = E.load_effects(["contact_moment"])[0]
+    data, _ = C.prepare(records, C.Settings(channels="student"))
+    rng = np.random.default_rng(2)
+    n = data["obs"].shape[0]
+    theta = np.stack([rng.uniform(0.05, 0.3, n), np.where(data["sideswipe"], rng.uniform(0.2, 0.8, n), 0.99),
+                      data["phi_nom"], np.full(n, 1.45), data["d_nom"]], -1)
+    r, _, Jb = C._jacobians(data, (), {}, cand, theta)
+    score = float(np.einsum("nc,nc->", Jb[..., 0], r))
+
+    def loglik(lam):
+        pred = np.asarray(C.predictions(data["phys"], *theta.T, (cand,), ({"lam": lam},)))
+        m = data["mask"] > 0
+        law = _t(C.CHANNEL_DF, pred[m], data["sigma"][m])
+        return law.logpdf(data["obs"][m]).sum()
+
+    null, h = cand.params[0].null, 1e-6
+    assert score == pytest.approx((loglik(null + h) - loglik(null - h)) / (2 * h), rel=1e-5)
+
+
+def test_unknown_channels_are_refused(records):
+    with pytest.raises(InputError, match=r"channels: expected one of \('normal', 'student'\), got 'cauchy'"):
+        C.prepare(records, C.Settings(channels="cauchy"))
