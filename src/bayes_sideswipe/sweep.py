@@ -23,6 +23,8 @@ import io
 import time
 from pathlib import Path
 
+import numpy as np
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "effects"
 # Moderate sizes (the hidden-effect tests use these): each effect's parameters at size 1.
 MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
@@ -31,11 +33,12 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
 COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "flagged",
            "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason",
-           "tried", "elpd_diff", "elpd_diff_se", "sizes", "seconds")
+           "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line;
 # "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth.
 SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes"))
+REGION = 0.9  # the posterior region of cover90_region (see region_covers)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,9 +119,32 @@ def sweep_task(job):
                 "diagnostics_ok": not rep["base_diagnostics"] and not step["diagnostics"],
                 "reason": str(rep["conclusion"].get("reason", "")), "tried": step["effect"],
                 "elpd_diff": float(step["elpd_diff"]), "elpd_diff_se": float(step["elpd_diff_se"]),
+                "cover90_region": bool(kept and region_covers(rep["_fits"]["final"].samples, job.effect,
+                                                              truth_params)),
                 "sizes": "; ".join(f"{k.split('.')[1]} {v['median']:.4g} [{v['eti90'][0]:.4g}, {v['eti90'][1]:.4g}]"
                                    for k, v in step["effect_sizes"].items()),
                 "seconds": time.perf_counter() - t0}
+
+
+def region_covers(samples, effect, truth_params, level=REGION):
+    """Whether the truth lies in the central ``level`` region of the effect's posterior (all its parameters jointly).
+
+    The region is the draws' Mahalanobis depth: a point is inside if fewer than ``level`` of the draws
+    lie closer to the posterior mean (in the draws' covariance). For a two-parameter effect (the marker
+    offset's dx, dy) this is the 90 % region the issue's "90 % interval of its size" asks of a vector;
+    ``cover90`` (both marginal 90 % intervals cover) is stricter: a calibrated pair of independent
+    components passes it in about 81 % of databases. One parameter: the interval about the mean.
+    """
+    names = list(truth_params)
+    x = np.stack([np.ravel(samples[f"{effect}.{k}"]) for k in names], -1)  # (draws, q)
+    mean = x.mean(0)
+    prec = np.linalg.inv(np.atleast_2d(np.cov(x, rowvar=False)))
+
+    def dist2(y):
+        z = np.atleast_2d(y) - mean
+        return np.einsum("ni,ij,nj->n", z, prec, z)
+
+    return bool(np.mean(dist2(x) < dist2(np.asarray([truth_params[k] for k in names]))[0]) < level)
 
 
 def run_sweep(job_list, ex, *, on_result=None):
@@ -138,19 +164,18 @@ def rows_csv(rows, *, timings=False):
 
 
 def summary_table(rows):
-    """Per (effect, size): the share flagged, first, kept, named; coverage among kept; mean RMSEs (text)."""
-    import numpy as np
-
+    """Per (effect, size): the share flagged, first, kept, named; coverage among kept (both marginal intervals,
+    and the joint region of :func:`region_covers`); mean RMSEs (text)."""
     lines = [f"{'effect':<16}{'size':>6}{'n':>4}{'flagged':>9}{'first':>7}{'kept':>6}{'named':>7}{'cover90':>9}"
-             f"{'any kept':>9}{'RMSE before->after':>22}{'diag ok':>8}{'s/run':>7}"]
+             f"{'region':>8}{'any kept':>9}{'RMSE before->after':>22}{'diag ok':>8}{'s/run':>7}"]
     for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
         sel = [r for r in rows if (r["effect"], r["size"]) == key]
         a = {c: np.asarray([r[c] for r in sel], dtype=float) for c in SCORED}
-        cover = a["cover90"].sum() / max(a["kept"].sum(), 1)
+        cover, region = (a[c].sum() / max(a["kept"].sum(), 1) for c in ("cover90", "cover90_region"))
         lines.append(f"{key[0]:<16}{key[1]:>6.2f}{len(sel):>4}{a['flagged'].mean():>9.2f}{a['first'].mean():>7.2f}"
-                     f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{a['any_kept'].mean():>9.2f}"
-                     f"{a['rmse_before'].mean():>13.2f} -> {a['rmse_after'].mean():.2f}{a['diagnostics_ok'].mean():>8.2f}"
-                     f"{a['seconds'].mean():>7.1f}")
+                     f"{a['kept'].mean():>6.2f}{a['named'].mean():>7.2f}{cover:>9.2f}{region:>8.2f}"
+                     f"{a['any_kept'].mean():>9.2f}{a['rmse_before'].mean():>13.2f} -> {a['rmse_after'].mean():.2f}"
+                     f"{a['diagnostics_ok'].mean():>8.2f}{a['seconds'].mean():>7.1f}")
     return "\n".join(lines)
 
 

@@ -1,0 +1,34 @@
+"""The sweep's scoring: the joint 90 % region of an effect's size (``sweep.region_covers``; issue 11)."""
+
+import numpy as np
+import pytest
+
+from bayes_sideswipe import sweep
+
+
+def test_the_region_covers_a_calibrated_posterior_in_90_percent_and_the_marginal_box_less():
+    """Posteriors N(truth + L eps, L L') (calibrated by construction), correlated components: the joint region
+    covers in about 90 % of replications; both marginal 90 % intervals together in fewer (the box's coverage
+    for a correlation of 0.6 is about 0.83)."""
+    rng = np.random.default_rng(11)
+    L = np.linalg.cholesky(np.array([[0.04**2, 0.6 * 0.04 * 0.05], [0.6 * 0.04 * 0.05, 0.05**2]]))
+    truth = {"dx": 0.35, "dy": 0.25}
+    t = np.array(list(truth.values()))
+    region, box = [], []
+    for _ in range(600):
+        draws = t + L @ rng.standard_normal(2) + rng.standard_normal((3000, 2)) @ L.T
+        samples = {"marker_offset.dx": draws[:, 0].reshape(3, 1000), "marker_offset.dy": draws[:, 1].reshape(3, 1000)}
+        region.append(sweep.region_covers(samples, "marker_offset", truth))
+        lo, hi = np.quantile(draws, [0.05, 0.95], axis=0)
+        box.append(bool(np.all((lo <= t) & (t <= hi))))
+    assert np.mean(region) == pytest.approx(0.90, abs=0.04)  # binomial sd 0.012
+    assert np.mean(box) < np.mean(region) - 0.03
+
+
+def test_one_parameter_region_is_the_interval_about_the_mean():
+    rng = np.random.default_rng(3)
+    draws = rng.normal(1.0, 0.1, 20000)
+    samples = {"tire_impulse.tau": draws}
+    half = np.quantile(np.abs(draws - draws.mean()), 0.9)
+    assert sweep.region_covers(samples, "tire_impulse", {"tau": draws.mean() + 0.98 * half})
+    assert not sweep.region_covers(samples, "tire_impulse", {"tau": draws.mean() - 1.02 * half})
