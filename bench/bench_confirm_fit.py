@@ -32,7 +32,7 @@ def main():
     p.add_argument("--base", action="store_true", help="fit the base model (the effect hidden, not fitted)")
     p.add_argument("--level", default="full", choices=synthetic.LEVELS)
     p.add_argument("--nuisance", default="off", choices=synthetic.NUISANCES)
-    p.add_argument("--e-prior", default="weak", choices=C.E_PRIORS)
+    p.add_argument("--e-prior", default=C.Settings.e_prior, choices=C.E_PRIORS)
     p.add_argument("--population", default="learned", choices=C.POPULATIONS)
     p.add_argument("--channels", default="normal", choices=C.CHANNELS)
     p.add_argument("--drop-outlier", action="store_true")

@@ -47,7 +47,7 @@ def test_open_group_tests_get_their_group_from_the_data():
 
 def test_open_group_with_the_group_e_prior_is_refused():
     records, _ = _open_database()
-    with pytest.raises(InputError, match=r"column 'group' is missing for test\(s\) .*e_prior 'weak'"):
+    with pytest.raises(InputError, match=r"column 'group' is missing for test\(s\) .*e_prior 'bernstein'"):
         C.prepare(records, C.Settings(e_prior="group"))
 
 

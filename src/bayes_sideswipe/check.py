@@ -63,9 +63,9 @@ class Settings:
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
     population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model) or "fixed" (the group priors)
-    e_prior: str = "weak"  # per-test e: "weak" (Uniform(0, 1)), "group" (the group prior's Beta), "learned"
-    # (a Beta population learned from the tests, :func:`_learned_e`) or "bernstein" (a Bernstein mixture
-    # population learned from them, :func:`_bernstein_e`); see prepare
+    e_prior: str = "bernstein"  # per-test e: "bernstein" (a Bernstein mixture population learned from the
+    # tests, :func:`_bernstein_e`; the default since session 21), "weak" (Uniform(0, 1)), "group" (the group
+    # prior's Beta) or "learned" (a Beta population learned from them, :func:`_learned_e`); see prepare
     channels: str = "normal"  # each measured value about its prediction: "normal" (sd sigma) or "student"
     # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale)
 
@@ -96,7 +96,7 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     if open_group.any() and settings.e_prior == "group":
         raise InputError(f"{source}: column 'group' is missing for test(s) "
                          f"{[t for t, o in zip(arrays['test_id'], open_group) if o]}, and e_prior 'group' takes e's "
-                         "prior from the group: give their group, or use e_prior 'weak' (the default)")
+                         "prior from the group: give their group, or use e_prior 'bernstein' (the default)")
     unknown = sorted(set(arrays["group"]) - set(ab) - {OPEN_GROUP})
     if unknown:
         raise InputError(f"{source}: column 'group': unknown group(s) {unknown}; expected sideswipe or non_sideswipe")
@@ -106,11 +106,12 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         raise InputError(f"channels: expected one of {CHANNELS}, got {settings.channels!r}")
     gidx = np.asarray([0 if g == "sideswipe" else 1 for g in arrays["group"]])
     table = {q: np.asarray([ab["sideswipe"][q], ab["non_sideswipe"][q]]) for q in ("e", "mu_frac")}
-    # e is weak by default (issue 11): the group Betas, fitted to the paper's tests, pulled each
-    # test's e on off-model databases whose e was spread otherwise, and a shared effect absorbed
-    # the pull (a contact moment 0.090 [0.081, 0.101] for a truth of 0.1; with e Uniform(0, 1)
-    # 0.112 [0.096, 0.131]). A learned e population mixed too slowly (docs/criticism.md). Each test's
-    # instruments identify its e; the prior only has to keep it in [0, 1].
+    # e's site is Uniform(0, 1) unless e_prior is "group" (issue 11): the group Betas, fitted to the paper's
+    # tests, pulled each test's e on off-model databases whose e was spread otherwise, and a shared effect
+    # absorbed the pull (a contact moment 0.090 [0.081, 0.101] for a truth of 0.1; with e Uniform(0, 1)
+    # 0.112 [0.096, 0.131]). The default ("bernstein") adds a population factor whose shape is learned
+    # (_bernstein_e): under video and load cells alone e is weakly identified per test, and a flat e
+    # biased a shared effect's size; a learned Beta population mixed too slowly (docs/criticism.md).
     e_ab = table["e"][gidx] if settings.e_prior == "group" else np.ones((len(gidx), 2))
     # "learned": the site stays Uniform(0, 1) and a population factor (one Beta for both groups, whose e
     # priors nearly agree: means 0.137 and 0.107) is centred on the groups' tests pooled (_learned_e).
@@ -320,7 +321,8 @@ def channel_scale(data):
 def _learned_population(data, mu, u):
     """log density of the tests' mu/mu0 under group populations learned from them (issue 11).
 
-    e is not learned here (its prior is weak by default; :func:`prepare`; ``e_prior="learned"``: :func:`_learned_e`).
+    e is not learned here (by default its Bernstein population is, :func:`_bernstein_e`; ``"learned"``:
+    :func:`_learned_e`).
     The sideswipe mu/mu0 gets a Beta whose mean
     and concentration are learned, the non-sideswipe ``1 - 0.03 u``,
     ``u ~ Beta(1, b)``, a learned ``b``; centred on the group priors, sd

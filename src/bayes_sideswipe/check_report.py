@@ -302,10 +302,10 @@ def add_cli_arguments(p):
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
                    help="per-test mu/mu0: group populations learned from the tests, centred on the group priors "
                         "(learned, default; docs/criticism.md, issue 11) or the group priors themselves (fixed)")
-    p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="weak",
-                   help="per-test e: Uniform(0, 1) (weak, default; issue 11), the group prior's Beta (group) or a "
-                        "Beta population learned from the tests (learned) or a Bernstein mixture learned from them "
-                        "(bernstein)")
+    p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="bernstein",
+                   help="per-test e: a Bernstein mixture population learned from the tests (bernstein, default; "
+                        "issue 11), Uniform(0, 1) (weak), the group prior's Beta (group) or a Beta population "
+                        "learned from the tests (learned)")
     p.add_argument("--channels", choices=("normal", "student"), default="normal",
                    help="each measured value about its prediction: Normal with its sigma (default) or Student-t "
                         "(5 df) with that sd, heavier-tailed so one outlying test weighs less")

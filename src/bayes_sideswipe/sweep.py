@@ -57,7 +57,7 @@ class Job:
     warmup: int = 500
     draws: int = 750
     population: str = "learned"  # check.Settings.population
-    e_prior: str = "weak"  # check.Settings.e_prior
+    e_prior: str = "bernstein"  # check.Settings.e_prior
     channels: str = "normal"  # check.Settings.channels
 
 
@@ -202,9 +202,9 @@ def add_cli_arguments(p):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
     p.add_argument("--population", choices=("fixed", "learned"), default="learned",
                    help="check's per-test mu/mu0: populations learned from the tests (default) or the group priors")
-    p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="weak",
-                   help="check's per-test e: Uniform(0, 1) (default), the group prior's Beta, a learned Beta "
-                        "population or a learned Bernstein mixture")
+    p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="bernstein",
+                   help="check's per-test e: a learned Bernstein mixture population (default), Uniform(0, 1), "
+                        "the group prior's Beta or a learned Beta population")
     p.add_argument("--channels", choices=("normal", "student"), default="normal",
                    help="check's channel law: Normal (default) or Student-t with 5 df (check.Settings.channels)")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
