@@ -72,3 +72,33 @@ def test_the_bernstein_population_is_the_models_e_factor():
     assert float(tr["e_population"]["fn"].log_factor) == pytest.approx(float(C._bernstein_density_fn()(logits, e)))
     other = handlers.trace(handlers.seed(C.model, 0)).get_trace(data, (), "learned", learn_e="learned")
     assert "e_basis_logit" not in other and "e_pop_logit_mean" in other
+
+
+def test_population_bernstein_is_the_sideswipe_mu_law_and_moment_matched_for_the_score_tests():
+    """population="bernstein": the sideswipe tests' mu/mu0 under a Bernstein mixture (logits about the sideswipe
+    group prior's bins), the non-sideswipe u under Beta(1, b) as with "learned"; population_ab takes the
+    mixture's moment-matched Beta."""
+    from numpyro import handlers
+
+    from bayes_sideswipe import synthetic
+
+    records, _ = synthetic.generate(12, seed=4, nuisance="off")
+    data, _ = C.prepare(records, C.Settings(population="bernstein"))
+    np.testing.assert_allclose(data["mu_basis_centre"], C.bernstein_centre(*data["mu_ab"][0]))
+    assert "mu_basis_centre" not in C.prepare(records, C.Settings())[0]
+    tr = handlers.trace(handlers.seed(C.model, 1)).get_trace(data, (), "bernstein")
+    assert "pop_logit_mean" not in tr and tr["mu_basis_logit"]["value"].shape == (C.E_BASIS,)
+    logits, mu, u = (np.asarray(tr[k]["value"]) for k in ("mu_basis_logit", "mu_frac", "mu_ns_u"))
+    b = float(np.exp(tr["mu_ns_log_b"]["value"]))
+    w = np.exp(logits) / np.exp(logits).sum()
+    a_j, b_j = np.arange(1, C.E_BASIS + 1), C.E_BASIS - np.arange(C.E_BASIS)
+    mix = np.log([w @ stats.beta(a_j, b_j).pdf(x) for x in mu])
+    ss = data["sideswipe"]
+    expected = mix[ss].sum() + stats.beta(1.0, b).logpdf(u[~ss]).sum()
+    assert float(tr["population"]["fn"].log_factor) == pytest.approx(expected, rel=1e-10)
+    draws = {"mu_basis_logit": np.tile(logits, (2, 5, 1)), "mu_ns_log_b": np.full((2, 5), np.log(b))}
+    _, mu_ab, ns_b = C.population_ab(draws, data)
+    mean, var = C.bernstein_moments(logits)
+    a, bb = mu_ab[0]
+    assert a / (a + bb) == pytest.approx(mean) and a * bb / ((a + bb) ** 2 * (a + bb + 1)) == pytest.approx(var)
+    np.testing.assert_allclose(ns_b, b)

@@ -62,7 +62,8 @@ class Settings:
     priors_version: int = 1
     max_effects: int = 2  # forward selection steps
     alpha: float = 0.01  # score-test level for a candidate to be tried
-    population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model) or "fixed" (the group priors)
+    population: str = "learned"  # per-test mu/mu0 priors: "learned" from the tests (see model), "bernstein"
+    # (the sideswipe population a Bernstein mixture learned from them) or "fixed" (the group priors)
     e_prior: str = "bernstein"  # per-test e: "bernstein" (a Bernstein mixture population learned from the
     # tests, :func:`_bernstein_e`; the default since session 21), "weak" (Uniform(0, 1)), "group" (the group
     # prior's Beta) or "learned" (a Beta population learned from them, :func:`_learned_e`); see prepare
@@ -70,7 +71,7 @@ class Settings:
     # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale)
 
 
-POPULATIONS = ("fixed", "learned")
+POPULATIONS = ("fixed", "learned", "bernstein")
 E_PRIORS = ("weak", "group", "learned", "bernstein")
 CHANNELS = ("normal", "student")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
@@ -138,6 +139,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     }
     if settings.e_prior == "bernstein":  # only then: the other settings' data (and compiled fits) stay as they were
         model_data["e_basis_centre"] = bernstein_centre(*e_centre)
+    if settings.population == "bernstein":
+        model_data["mu_basis_centre"] = bernstein_centre(*model_data["mu_ab"][0])
     if settings.channels == "student":  # its presence switches every channel density (model, criticise, score tests)
         model_data["channel_df"] = np.asarray(CHANNEL_DF)
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
@@ -228,12 +231,14 @@ def p_sideswipe(fit_, data, test_ids):
 
 
 def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
-    """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal channels.
+    """numpyro model: per-test e, mu/mu0, phi, k, d; shared effect parameters; masked Normal (or Student-t,
+    :func:`channel_scale`) channels.
 
     Each test's e has ``data["e_ab"]``'s Beta (Uniform(0, 1) by default; :func:`prepare`). ``population="fixed"``: its
     mu/mu0 too (non-sideswipe ``1 - 0.03 u``, ``u ~ Beta(1, b)``);
     ``"learned"`` (the default of :class:`Settings`): from group populations
-    learned from the tests (:func:`_learned_population`). ``mixture``: some
+    learned from the tests (:func:`_learned_population`; ``"bernstein"``: the sideswipe one a Bernstein
+    mixture). ``mixture``: some
     test has no group (``data["open_group"]``); its likelihood is the
     mixture of the sideswipe and non-sideswipe mu/mu0 (both sites carry their
     laws, so the unused one is a pseudo-prior and the mixture weight is the
@@ -249,7 +254,7 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
     n = data["obs"].shape[0]
     loc, sd, lo, hi = K_PRIOR
-    learned = population == "learned"
+    learned = population in ("learned", "bernstein")
     with numpyro.plate("tests", n):
         e = numpyro.sample("e", Beta(data["e_ab"][:, 0], data["e_ab"][:, 1]))
         if learned:  # densities: the population factor below
@@ -343,13 +348,16 @@ def _learned_population(data, mu, u):
     import numpyro
     import numpyro.distributions as dist
 
-    logit_m, log_c = _beta_hyperparameters("pop", *data["mu_ab"][0])  # about the sideswipe group prior
+    if "mu_basis_centre" in data:  # population="bernstein": the sideswipe law a Bernstein mixture (as _bernstein_e)
+        shape = (numpyro.sample("mu_basis_logit", dist.Normal(data["mu_basis_centre"], POPULATION_SD).to_event(1)),)
+    else:
+        shape = _beta_hyperparameters("pop", *data["mu_ab"][0])  # about the sideswipe group prior
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
     og, ss = data["open_group"], data["sideswipe"]
     if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
         keep = _population_rows(data)
         og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
-    return _population_density_fn()(og, ss, logit_m, log_c, log_b, mu, u)
+    return _population_density_fn(len(shape))(og, ss, shape, log_b, mu, u)
 
 
 def _beta_hyperparameters(prefix, a0, b0):
@@ -464,28 +472,37 @@ def _bernstein_density_fn():
     """:func:`_bernstein_e`'s density, jitted (why: :func:`_loglik_fn`)."""
     import jax
     import jax.numpy as jnp
-    from scipy.special import betaln
-
-    from .distributions import beta_logpdf
 
     def f(logits, e):
-        a, b = _bernstein_basis(logits.shape[-1])  # numpy: the basis is fixed, its log B(a, b) on the host
-        comp = beta_logpdf(e[:, None], a, b, betaln(a, b))  # (tests, basis)
-        return jnp.sum(jax.nn.logsumexp(jax.nn.log_softmax(logits) + comp, -1))
+        return jnp.sum(bernstein_logpdf(logits, e))
 
     return jax.jit(f)
 
 
-@functools.lru_cache(maxsize=1)
-def _population_density_fn():
-    """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`)."""
+def bernstein_logpdf(logits, x):
+    """log density at each ``x`` of the Bernstein mixture of weights softmax(``logits``) (jax; traceable)."""
+    import jax
+    from scipy.special import betaln
+
+    from .distributions import beta_logpdf
+
+    a, b = _bernstein_basis(logits.shape[-1])  # numpy: the basis is fixed, its log B(a, b) on the host
+    comp = beta_logpdf(x[:, None], a, b, betaln(a, b))  # (tests, basis)
+    return jax.nn.logsumexp(jax.nn.log_softmax(logits) + comp, -1)
+
+
+@functools.lru_cache(maxsize=2)
+def _population_density_fn(n_shape):
+    """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`); the sideswipe law from
+    ``shape``: (logit mean, log concentration) of a Beta, or (Bernstein logits,)."""
     import jax
     import jax.numpy as jnp
 
     from .distributions import Beta
 
-    def f(open_group, sideswipe, logit_m, log_c, log_b, mu, u):
-        lp_s, lp_ns = _beta_mean_conc(logit_m, log_c).log_prob(mu), Beta(1.0, jnp.exp(log_b)).log_prob(u)
+    def f(open_group, sideswipe, shape, log_b, mu, u):
+        lp_s = _beta_mean_conc(*shape).log_prob(mu) if n_shape == 2 else bernstein_logpdf(shape[0], mu)
+        lp_ns = Beta(1.0, jnp.exp(log_b)).log_prob(u)
         # an open-group test carries both laws (the mixture in model); a known one only its group's
         return jnp.sum(jnp.where(open_group, lp_s + lp_ns, jnp.where(sideswipe, lp_s, lp_ns)))
 
@@ -506,14 +523,22 @@ def population_ab(samples, data):
     if "e_pop_logit_mean" in samples:
         e_ab = beta_ab("e_pop_logit_mean", "e_pop_log_conc")
     elif "e_basis_logit" in samples:  # the Beta of the Bernstein population's moments at the median logits
-        mean, var = bernstein_moments(np.median(np.reshape(samples["e_basis_logit"], (-1, E_BASIS)), 0))
-        e_ab = tiled(mean, mean * (1.0 - mean) / var - 1.0)
+        e_ab = tiled(*_moment_beta(np.median(np.reshape(samples["e_basis_logit"], (-1, E_BASIS)), 0)))
     else:
         e_ab = data["e_ab"]
-    if "pop_logit_mean" not in samples:
+    if "mu_ns_log_b" not in samples:
         return e_ab, data["mu_ab"], data["ns_b"]
-    return (e_ab, beta_ab("pop_logit_mean", "pop_log_conc"),
-            np.full(n, float(np.exp(np.median(samples["mu_ns_log_b"])))))
+    if "mu_basis_logit" in samples:  # population="bernstein": as e's Bernstein above
+        mu_ab = tiled(*_moment_beta(np.median(np.reshape(samples["mu_basis_logit"], (-1, E_BASIS)), 0)))
+    else:
+        mu_ab = beta_ab("pop_logit_mean", "pop_log_conc")
+    return e_ab, mu_ab, np.full(n, float(np.exp(np.median(samples["mu_ns_log_b"]))))
+
+
+def _moment_beta(logits):
+    """(mean, concentration) of the Beta with the Bernstein mixture's mean and variance."""
+    mean, var = bernstein_moments(logits)
+    return mean, mean * (1.0 - mean) / var - 1.0
 
 
 _SAMPLERS = {}

@@ -299,9 +299,10 @@ def add_cli_arguments(p):
     p.add_argument("--phi-prior-sd", type=float, default=0.0,
                    help="deg; sd of phi around a record's non-measured phi (0: fixed, as the paper's fitted values)")
     p.add_argument("--max-effects", type=int, help="forward-selection steps (default 2)")
-    p.add_argument("--population", choices=("fixed", "learned"), default="learned",
+    p.add_argument("--population", choices=("fixed", "learned", "bernstein"), default="learned",
                    help="per-test mu/mu0: group populations learned from the tests, centred on the group priors "
-                        "(learned, default; docs/criticism.md, issue 11) or the group priors themselves (fixed)")
+                        "(learned, default; docs/criticism.md, issue 11), the same with the sideswipe one a "
+                        "Bernstein mixture (bernstein) or the group priors themselves (fixed)")
     p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="bernstein",
                    help="per-test e: a Bernstein mixture population learned from the tests (bernstein, default; "
                         "issue 11), Uniform(0, 1) (weak), the group prior's Beta (group) or a Beta population "

@@ -200,8 +200,9 @@ def add_cli_arguments(p):
                         "and load cells on most)")
     for name, default in (("chains", 4), ("warmup", 500), ("draws", 750)):
         p.add_argument(f"--{name}", type=int, default=default, help=f"check's sampler (default {default})")
-    p.add_argument("--population", choices=("fixed", "learned"), default="learned",
-                   help="check's per-test mu/mu0: populations learned from the tests (default) or the group priors")
+    p.add_argument("--population", choices=("fixed", "learned", "bernstein"), default="learned",
+                   help="check's per-test mu/mu0: populations learned from the tests (default; bernstein: the "
+                        "sideswipe one a Bernstein mixture) or the group priors")
     p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="bernstein",
                    help="check's per-test e: a learned Bernstein mixture population (default), Uniform(0, 1), "
                         "the group prior's Beta or a learned Beta population")
