@@ -10,7 +10,9 @@ from bayes_sideswipe import inference, synthetic
 
 
 def test_the_hessian_assembled_from_per_test_probes_is_the_full_hessian():
-    """Tests interact only through the population and effect sites, so 6 + 4 probes give the whole Hessian."""
+    """Tests interact only through the population and effect sites, so one probe per per-test site (6) and one
+    per shared position (the effect's, the mu/mu0 populations' 3 and, under the default Bernstein e, its 8
+    logits) give the whole Hessian."""
     (tire,) = E.load_effects(["tire_impulse"])
     n = 5
     records, truth = synthetic.generate(n, effects=(tire,), effect_params=(MODERATE["tire_impulse"],), seed=3,
@@ -22,8 +24,8 @@ def test_the_hessian_assembled_from_per_test_probes_is_the_full_hessian():
     x = np.random.default_rng(0).uniform(-1.5, 1.5, dim)  # anywhere, not only at the mode
     hess, index = inference.item_hessian(mcmc, data, x, n)
     full = np.asarray(full_hessian(jnp.asarray(x), data))
-    assert sorted(index) == sorted(["d_z", "e", "k", "mu_frac", "mu_ns_log_b", "mu_ns_u", "phi_z", "pop_log_conc",
-                                    "pop_logit_mean", "tire_impulse.tau"])
+    assert sorted(index) == sorted(["d_z", "e", "e_basis_logit", "k", "mu_frac", "mu_ns_log_b", "mu_ns_u", "phi_z",
+                                    "pop_log_conc", "pop_logit_mean", "tire_impulse.tau"])
     assert np.any(full[np.ix_(index["e"], index["tire_impulse.tau"])] != 0)  # the coupling is there to assemble
     np.testing.assert_allclose(hess, full, rtol=1e-8, atol=1e-8 * np.abs(full).max())
 
