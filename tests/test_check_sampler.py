@@ -14,7 +14,7 @@ def test_the_hessian_assembled_from_per_test_probes_is_the_full_hessian():
     per shared position (the effect's, the mu/mu0 populations' 3 and, under the default Bernstein e, its 8
     logits) give the whole Hessian."""
     (tire,) = E.load_effects(["tire_impulse"])
-    n = 5
+    n = C.E_BASIS  # as many tests as the Bernstein logits: a shared site of the per-test shape stays shared
     records, truth = synthetic.generate(n, effects=(tire,), effect_params=(MODERATE["tire_impulse"],), seed=3,
                                         nuisance="off")
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=1)

@@ -328,8 +328,8 @@ def _learned_population(data, mu, u):
 
     e is not learned here (by default its Bernstein population is, :func:`_bernstein_e`; ``"learned"``:
     :func:`_learned_e`).
-    The sideswipe mu/mu0 gets a Beta whose mean
-    and concentration are learned, the non-sideswipe ``1 - 0.03 u``,
+    The sideswipe mu/mu0 gets a Beta whose mean and concentration are learned
+    (``population="bernstein"``: a Bernstein mixture, as e's), the non-sideswipe ``1 - 0.03 u``,
     ``u ~ Beta(1, b)``, a learned ``b``; centred on the group priors, sd
     :data:`POPULATION_SD` on the logit mean, log concentration and log b. Why:
     the fixed group priors biased a shared effect's size on databases whose
@@ -339,8 +339,9 @@ def _learned_population(data, mu, u):
     in-model suite (its logit mean at R-hat 1.013-1.025, bulk ESS 180-350;
     centred, non-centred and with a dense block alike; docs/criticism.md).
     With e at its group prior, off model, the contact moment's size was then
-    covered in 3 of 10 databases (10 of 10 with e learned too): hence the weak e. (Session 18: a learned e
-    still failed the diagnostics gate in 6 of 10 contact-moment fits under the mixed instrumentation.)
+    covered in 3 of 10 databases (10 of 10 with e learned too): hence a weak e, then (session 21) the
+    Bernstein e population. (Session 18: a learned Beta e still failed the diagnostics gate in 6 of 10
+    contact-moment fits under the mixed instrumentation.)
     Each test keeps both mu sites; the one its group does not use is
     Uniform(0, 1) with no factor (an open-group test uses both).
     """
@@ -916,7 +917,8 @@ def _jacobian_fn(base_effects, candidate, pairs=False):
 
 
 def _jacobians(data, base_effects, current, candidate, theta):
-    """Standardised residuals r (n, C), the blocks of J_theta and J_beta (n, C, q) at the candidate's null.
+    """Standardised residuals r (n, C), the blocks of J_theta and J_beta (n, C, q) at the candidate's null
+    (Student-t channels: r the pseudo-residuals and the Jacobians scaled, :func:`_student_score`).
 
     A block is ``(rows, J)``: the rows whose parameters interact (one barrier
     test's row; a vehicle-to-vehicle test's two) and their J_theta, (rows x C,
@@ -958,7 +960,9 @@ def _student_score(r, nu):
     score ``psi(r) = (nu + 1) r / (nu - 2 + r^2)`` (per sigma) and expected information
     ``c = nu (nu + 1) / ((nu + 3)(nu - 2))``. With the Jacobians scaled by sqrt(c) and r replaced by
     psi(r)/sqrt(c), the Normal-channel formulas of :func:`score_tests` give the t's score statistic
-    (U = J' psi, information c J'MJ): an outlying value enters with its bounded psi.
+    (U = J' psi, information c J'MJ): an outlying value enters with its bounded psi. The information is
+    the t's own: if the errors are in fact Normal, E[psi^2] is 1.44 (nu = 5), not c = 1.25, and the
+    statistic is about 15 % too large (liberal); a sandwich variance would not assume the law.
     """
     c = nu * (nu + 1.0) / ((nu + 3.0) * (nu - 2.0))
     return (nu + 1.0) * r / (nu - 2.0 + r**2) / math.sqrt(c), c

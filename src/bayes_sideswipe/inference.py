@@ -927,7 +927,7 @@ def _gaussian_starts(mode, hess, unravel, chains, seed):
 def laplace_start_items(mcmc, data, seed, n, dense=(), pairs=None):
     """:func:`laplace_start` for ``n`` items that interact only through shared sites (``check``'s tests, issue 12).
 
-    A site of shape ``(n,)`` is per item; every other site is shared. The
+    A site of shape ``(n,)`` inside a plate is per item; every other site is shared. The
     Hessian is assembled from one Hessian-vector product per per-item site
     (probing it in all items at once: the items' blocks do not overlap) and
     one per shared scalar, instead of a ``dim``-square forward-over-forward
@@ -963,7 +963,10 @@ def item_hessian(mcmc, data, x, n, pairs=None):
     dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
     positions = unravel(jnp.arange(dim, dtype=float))  # each site's positions in x, in the site's shape
     index = {k: np.asarray(v).astype(int).ravel() for k, v in positions.items()}
-    items = [k for k in sorted(index) if np.shape(positions[k]) == (n,)]
+    # per item: inside a plate, one value per item (a shared vector of n values, such as check's 8
+    # Bernstein logits in a database of 8 rows, has the shape but not the plate)
+    plated = _plated_sites(mcmc.sampler.model, data)
+    items = [k for k in sorted(index) if k in plated and np.shape(positions[k]) == (n,)]
     shared = np.setdiff1d(np.arange(dim), np.concatenate([index[k] for k in items]) if items else [])
     pairs = np.zeros((0, 2), int) if pairs is None else np.asarray(pairs, int)
     second = np.zeros(n, bool)
@@ -1019,6 +1022,18 @@ def _latent_sites(model, data):
     trace = handlers.trace(handlers.substitute(handlers.seed(model, 0), substitute_fn=init_to_uniform(radius=INIT_RADIUS))
                            ).get_trace(data)
     return {k: s for k, s in trace.items() if s["type"] == "sample" and not s["is_observed"]}
+
+
+def _plated_sites(model, data):
+    """Names of the latent sites of ``model(data)`` inside a plate (from an abstract trace)."""
+    names = set()
+
+    def f(d):
+        names.update(k for k, site in _latent_sites(model, d).items() if site["cond_indep_stack"])
+        return 0.0
+
+    jax.eval_shape(f, data)
+    return names
 
 
 def site_transforms(model, data):

@@ -132,13 +132,13 @@ def region_covers(samples, effect, truth_params, level=REGION):
     The region is the draws' Mahalanobis depth: a point is inside if fewer than ``level`` of the draws
     lie closer to the posterior mean (in the draws' covariance). For a two-parameter effect (the marker
     offset's dx, dy) this is the 90 % region the issue's "90 % interval of its size" asks of a vector;
-    ``cover90`` (both marginal 90 % intervals cover) is stricter: a calibrated pair of independent
+    ``cover90`` (both marginal 90 % intervals cover) covers less often: a calibrated pair of independent
     components passes it in about 81 % of databases. One parameter: the interval about the mean.
     """
     names = list(truth_params)
     x = np.stack([np.ravel(samples[f"{effect}.{k}"]) for k in names], -1)  # (draws, q)
     mean = x.mean(0)
-    prec = np.linalg.inv(np.atleast_2d(np.cov(x, rowvar=False)))
+    prec = np.linalg.pinv(np.atleast_2d(np.cov(x, rowvar=False)))  # pinv: draws pinned at a bound stay finite
 
     def dist2(y):
         z = np.atleast_2d(y) - mean
