@@ -358,7 +358,7 @@ def _learned_population(data, mu, u):
     if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
         keep = _population_rows(data)
         og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
-    return _population_density_fn(len(shape))(og, ss, shape, log_b, mu, u)
+    return _population_density_fn()(og, ss, shape, log_b, mu, u)
 
 
 def _beta_hyperparameters(prefix, a0, b0):
@@ -492,17 +492,17 @@ def bernstein_logpdf(logits, x):
     return jax.nn.logsumexp(jax.nn.log_softmax(logits) + comp, -1)
 
 
-@functools.lru_cache(maxsize=2)
-def _population_density_fn(n_shape):
+@functools.lru_cache(maxsize=1)
+def _population_density_fn():
     """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`); the sideswipe law from
-    ``shape``: (logit mean, log concentration) of a Beta, or (Bernstein logits,)."""
+    ``shape``: (logit mean, log concentration) of a Beta, or (Bernstein logits,) (a static pytree length)."""
     import jax
     import jax.numpy as jnp
 
     from .distributions import Beta
 
     def f(open_group, sideswipe, shape, log_b, mu, u):
-        lp_s = _beta_mean_conc(*shape).log_prob(mu) if n_shape == 2 else bernstein_logpdf(shape[0], mu)
+        lp_s = _beta_mean_conc(*shape).log_prob(mu) if len(shape) == 2 else bernstein_logpdf(shape[0], mu)
         lp_ns = Beta(1.0, jnp.exp(log_b)).log_prob(u)
         # an open-group test carries both laws (the mixture in model); a known one only its group's
         return jnp.sum(jnp.where(open_group, lp_s + lp_ns, jnp.where(sideswipe, lp_s, lp_ns)))
@@ -524,21 +524,22 @@ def population_ab(samples, data):
     if "e_pop_logit_mean" in samples:
         e_ab = beta_ab("e_pop_logit_mean", "e_pop_log_conc")
     elif "e_basis_logit" in samples:  # the Beta of the Bernstein population's moments at the median logits
-        e_ab = tiled(*_moment_beta(np.median(np.reshape(samples["e_basis_logit"], (-1, E_BASIS)), 0)))
+        e_ab = tiled(*_moment_beta(samples["e_basis_logit"]))
     else:
         e_ab = data["e_ab"]
     if "mu_ns_log_b" not in samples:
         return e_ab, data["mu_ab"], data["ns_b"]
     if "mu_basis_logit" in samples:  # population="bernstein": as e's Bernstein above
-        mu_ab = tiled(*_moment_beta(np.median(np.reshape(samples["mu_basis_logit"], (-1, E_BASIS)), 0)))
+        mu_ab = tiled(*_moment_beta(samples["mu_basis_logit"]))
     else:
         mu_ab = beta_ab("pop_logit_mean", "pop_log_conc")
     return e_ab, mu_ab, np.full(n, float(np.exp(np.median(samples["mu_ns_log_b"]))))
 
 
-def _moment_beta(logits):
-    """(mean, concentration) of the Beta with the Bernstein mixture's mean and variance."""
-    mean, var = bernstein_moments(logits)
+def _moment_beta(draws):
+    """(mean, concentration) of the Beta with the Bernstein mixture's mean and variance at the draws' median
+    logits."""
+    mean, var = bernstein_moments(np.median(np.reshape(draws, (-1, E_BASIS)), 0))
     return mean, mean * (1.0 - mean) / var - 1.0
 
 
@@ -738,11 +739,10 @@ def criticise(data, effects, samples, diverging=0):
     pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff,
                                                      pairs_of(data)))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
-    zs = (obs[None] - pred) / sigma[None]
     # The channel law standardised: Normal, or Student-t in units of its scale (channel_scale)
     law = stats.t(data["channel_df"]) if "channel_df" in data else stats.norm()
     scale = channel_scale(data)
-    ts = zs * (sigma / scale)[None]
+    ts = (obs[None] - pred) / scale[None]
     ll_c = np.where(mask[None], law.logpdf(ts) - np.log(scale[None]), 0.0)
     loglik = ll_c.sum(-1)  # (S, n)
     # Leave one *measurement* out: is each measured value predicted by the test's other
@@ -945,7 +945,7 @@ def _jacobians(data, base_effects, current, candidate, theta):
         jb = np.concatenate([jb, pb.reshape(2 * n_p, C, -1)])
         blocks += [(list(rows), J.reshape(2 * C, 10)) for rows, J in zip(pair_index(theta.shape[0], n_p), pt)]
     scale = data["mask"] / data["sigma"]
-    r = np.where(data["mask"] > 0, (data["obs"] - pred) * scale, 0.0)
+    r = (data["obs"] - pred) * scale
     if "channel_df" in data:  # Student-t channels: the score and information of its location (channel_scale)
         r, info = _student_score(r, float(data["channel_df"]))
         scale = scale * math.sqrt(info)
