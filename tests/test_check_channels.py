@@ -60,12 +60,12 @@ def test_criticism_and_model_use_the_same_channel_density(records):
         samples = _prior_draws(data)
         fit = C.criticise(data, (), samples)
         flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
-        loglik = C._loglik_fn((), False)
+        loglik = C._loglik_fn(())
         for s in (0, 17, 59):
             mu_ns = 1.0 - (1.0 - C.MU_NS_LOW) * flat["mu_ns_u"][s]
             phi = C.local_params(flat["phi_z"][s], data["phi_nom"], data["phi_sd"])
             d = C.local_params(flat["d_z"][s], data["d_nom"], data["d_sd"])
-            total, _ = loglik(data, flat["e"][s], flat["mu_frac"][s], mu_ns, phi, flat["k"][s], d, {})
+            total = loglik(data, flat["e"][s], flat["mu_frac"][s], mu_ns, phi, flat["k"][s], d, {})
             assert fit.loglik[s].sum() == pytest.approx(float(total), rel=1e-10)
         assert np.all((fit.loo_pit[np.isfinite(fit.loo_pit)] >= 0) & (fit.loo_pit[np.isfinite(fit.loo_pit)] <= 1))
         totals[channels] = fit.loglik.sum()

@@ -32,16 +32,15 @@ def open_fit():
     return C.fit(data, (), settings), data, meta, truth
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "open-group tests mix poorly (session 21): at check's full length, 4 x (500 + 750), this database fails "
-    "check's gate with the weak e (R-hat of mu_ns_u 1.076, bulk ESS 49) and with the default Bernstein e "
-    "(1.75, ESS 7, 8 divergences), worst on open tests whose group is not clear-cut (P(sideswipe) 0.02-0.15); this short run's R-hat "
-    "< 1.05 passed with the weak e and fails with the Bernstein e (1.052). check reports such fits as "
-    "unreliable and exits 1; a mixture that mixes is not built"))
 def test_open_group_chains_agree(open_fit):
+    """An open-group test's mu/mu0 is one site, its group summed out (check._open_group_terms). With a site per
+    group (session 21) this short run's R-hat of mu_frac reached 1.052 with the Bernstein e, and at check's full
+    length the gate failed (R-hat 1.75, bulk ESS 7, 8 divergences); now, full length, max R-hat 1.003, bulk ESS
+    >= 889, no divergence (python bench/bench_check_open.py)."""
     f = open_fit[0]
-    # a short run: too short for check's ESS gate (400), so only the chains' agreement is asked
-    assert max(f.diagnostics["max_r_hat"][k] for k in ("mu_frac", "mu_ns_u")) < 1.05, f.diagnostics["max_r_hat"]
+    # a short run: too short for check's ESS gate (400), so only the chains' agreement is asked, on every site
+    assert max(f.diagnostics["max_r_hat"].values()) < 1.05, f.diagnostics["max_r_hat"]
+    assert f.diagnostics["divergences"] == 0
 
 
 def test_open_group_tests_get_their_group_from_the_data(open_fit):
@@ -80,6 +79,53 @@ def test_the_mixture_is_the_known_group_model_when_every_group_is_given():
     plain = log_density(C.model, (data,), {"population": "learned"}, params)[0]
     mixed = log_density(C.model, (data,), {"population": "learned", "mixture": True}, params)[0]
     np.testing.assert_allclose(float(mixed), float(plain), rtol=1e-12)
+
+
+@pytest.mark.parametrize("population", ["fixed", "learned"])
+def test_an_open_group_tests_mu_has_the_two_groups_mixture_as_its_law(population):
+    """An open test's mu/mu0 density (the model's, through numpyro) is P(s) Beta_s + P(ns) x the density of
+    1 - 0.03 u, u ~ Beta(1, b): it integrates to one over (0, 1), and its group log-odds are the mixture
+    weights' ratio at that mu/mu0 (a sideswipe for certain below 0.97)."""
+    from numpyro.infer.util import log_density
+    from scipy import integrate, stats
+    from scipy.special import expit
+
+    records, _ = synthetic.generate(12, seed=SEED, nuisance="off")
+    records = records.copy()
+    records.loc[records.index[:1], "group"] = None
+    data, _ = C.prepare(records, C.Settings(population=population))
+    data = {**data, "mask": np.zeros_like(data["mask"])}  # no measurement: the density is the prior's alone
+    base = {"e": np.full(12, 0.1), "mu_frac": np.full(12, 0.9), "mu_ns_u": np.full(12, 0.5), "phi_z": np.zeros(12),
+            "k": np.full(12, 1.45), "d_z": np.zeros(12), "pop_logit_mean": 1.5, "pop_log_conc": 2.5,
+            "mu_ns_log_b": 0.5}
+    if population == "learned":
+        a_s, b_s = expit(1.5) * np.exp(2.5), (1 - expit(1.5)) * np.exp(2.5)
+        b_ns = np.exp(0.5)
+    else:
+        (a_s, b_s), b_ns = data["mu_ab"][0], data["ns_b"][0]
+    p_s = expit(data["logit_p_sideswipe"][0])
+
+    def law(m):  # the mixture, by hand
+        u = (1 - m) / (1 - C.MU_NS_LOW)
+        ns = stats.beta(1, b_ns).pdf(u) / (1 - C.MU_NS_LOW) if 0 < u < 1 else 0.0
+        return p_s * stats.beta(a_s, b_s).pdf(m) + (1 - p_s) * ns
+
+    def model_terms(m):  # the model's log density with test 0's mu/mu0 at m, and its group log-odds
+        params = {**base, "mu_frac": np.r_[m, base["mu_frac"][1:]]}
+        lp, trace = log_density(C.model, (data,), {"population": population, "mixture": True}, params)
+        return float(lp), float(trace["group_log_odds"]["value"][0])
+
+    ref = model_terms(0.5)[0] - np.log(law(0.5))
+    for m in (0.3, 0.9, 0.975, 0.99, 0.999):
+        lp, log_odds = model_terms(m)
+        assert lp - ref == pytest.approx(np.log(law(m)), abs=1e-9), m
+        w_s = p_s * stats.beta(a_s, b_s).pdf(m)
+        if m > C.MU_NS_LOW:
+            assert expit(log_odds) == pytest.approx(w_s / law(m), rel=1e-9), m
+        else:
+            assert log_odds == np.inf
+    total = sum(integrate.quad(law, lo, hi)[0] for lo, hi in ((0, C.MU_NS_LOW), (C.MU_NS_LOW, 1)))
+    assert total == pytest.approx(1.0, abs=1e-6)
 
 
 def _geometry_records(n=12):

@@ -216,10 +216,11 @@ def sideswipe_used(samples, data):
 
 
 def mu_used(samples, data):
-    """The mu/mu0 each test uses (flat draws): its ``mu_frac`` if sideswipe, ``1 - 0.03 u`` if not (a
-    vehicle-to-vehicle test's vehicle-b row: vehicle a's)."""
+    """The mu/mu0 each test uses (flat draws): its ``mu_frac`` if sideswipe or open-group, ``1 - 0.03 u`` if
+    non-sideswipe (a vehicle-to-vehicle test's vehicle-b row: vehicle a's)."""
     ns = 1.0 - (1.0 - MU_NS_LOW) * samples["mu_ns_u"] if "mu_ns_u" in samples else 1.0
-    return share_pairs(np.where(sideswipe_used(samples, data), samples["mu_frac"], ns), pairs_of(data))
+    own = data["sideswipe"][None] | data["open_group"][None]  # an open-group test's mu_frac whatever its group (model)
+    return share_pairs(np.where(own, samples["mu_frac"], ns), pairs_of(data))
 
 
 def p_sideswipe(fit_, data, test_ids):
@@ -239,13 +240,13 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     ``"learned"`` (the default of :class:`Settings`): from group populations
     learned from the tests (:func:`_learned_population`; ``"bernstein"``: the sideswipe one a Bernstein
     mixture). ``mixture``: some
-    test has no group (``data["open_group"]``); its likelihood is the
-    mixture of the sideswipe and non-sideswipe mu/mu0 (both sites carry their
-    laws, so the unused one is a pseudo-prior and the mixture weight is the
-    likelihood ratio), and ``group_log_odds`` is kept to draw its group. ``learn_e``: e's
+    test has no group (``data["open_group"]``); its ``mu_frac`` is its mu/mu0 whatever its group, with the
+    mixture of the two groups' laws as its density (:func:`_open_group_terms`), and ``group_log_odds``
+    (its group's log-odds given that mu/mu0) is kept to draw its group. ``learn_e``: e's
     population is learned too: ``"learned"`` a Beta (:func:`_learned_e`), ``"bernstein"`` a Bernstein
     mixture (:func:`_bernstein_e`); the ``e_prior`` of the same name.
     """
+    import jax.numpy as jnp
     import numpyro
     import numpyro.distributions as dist
 
@@ -266,48 +267,76 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
         k = numpyro.sample("k", dist.TruncatedNormal(loc, sd, low=lo, high=hi))
         zd = numpyro.sample("d_z", dist.Normal(0.0, 1.0))
     if learned:
-        numpyro.factor("population", _learned_population(data, mu, u))
+        lp, log_odds = _learned_population(data, mu, u)
+        numpyro.factor("population", lp)
+    elif mixture:  # the fixed group priors: an open test's mu_frac density is the mixture, not the sideswipe Beta
+        lp_s = Beta(data["mu_ab"][:, 0], data["mu_ab"][:, 1]).log_prob(mu)
+        lp_open, log_odds = _open_group_terms(data["logit_p_sideswipe"], lp_s, _near_one_logpdf(mu, data["ns_b"]))
+        numpyro.factor("open_group", jnp.sum(jnp.where(data["open_group"], lp_open - lp_s, 0.0)))
     if learn_e:
         numpyro.factor("e_population", (_bernstein_e if learn_e == "bernstein" else _learned_e)(data, e))
     mu_ns = 1.0 - (1.0 - MU_NS_LOW) * u
     phi = local_params(z, data["phi_nom"], data["phi_sd"])
     d = local_params(zd, data["d_nom"], data["d_sd"])
-    total, log_odds = _loglik_fn(effects, mixture)(data, e, mu, mu_ns, phi, k, d, flat)
     if mixture:
         numpyro.deterministic("group_log_odds", log_odds)
-    numpyro.factor("loglik", total)
+    numpyro.factor("loglik", _loglik_fn(effects)(data, e, mu, mu_ns, phi, k, d, flat))
 
 
 @functools.lru_cache(maxsize=32)
-def _loglik_fn(effects, mixture):
-    """The model's log-likelihood (summed) and, with ``mixture``, each test's ``group_log_odds``; jitted.
+def _loglik_fn(effects):
+    """The model's log-likelihood (summed over tests and channels); jitted.
 
     numpyro evaluates the model eagerly to find each chain's start: one compiled call per shape there
     replaces op-by-op dispatch through the vmapped PIM (hundreds of small compiles, 15-20 s of a cold
     40-test fit; issue 12). Inside the compiled sampler it is a nested call.
-    An open-group test's likelihood is the mixture of its sideswipe and non-sideswipe mu/mu0 (see model).
+    A sideswipe or open-group test uses ``mu``, a non-sideswipe one ``mu_ns`` (see model).
     """
     import jax
     import jax.numpy as jnp
     import numpyro.distributions as dist
 
     def f(data, e, mu, mu_ns, phi, k, d, flat):
-        def loglik(mu_frac):  # per test
-            pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat), n_pairs(data))
-            if "channel_df" in data:
-                law = dist.StudentT(data["channel_df"], pred, channel_scale(data))
-            else:
-                law = dist.Normal(pred, data["sigma"])
-            return jnp.sum(data["mask"] * law.log_prob(data["obs"]), -1)
-
-        if not mixture:
-            return jnp.sum(loglik(jnp.where(data["sideswipe"], mu, mu_ns))), None
-        ll_s, ll_ns = loglik(mu), loglik(mu_ns)
-        log_odds = data["logit_p_sideswipe"] + ll_s - ll_ns
-        ll_open = ll_ns + jnp.logaddexp(0.0, log_odds) - jnp.logaddexp(0.0, data["logit_p_sideswipe"])
-        return jnp.sum(jnp.where(data["open_group"], ll_open, jnp.where(data["sideswipe"], ll_s, ll_ns))), log_odds
+        mu_frac = jnp.where(data["sideswipe"] | data["open_group"], mu, mu_ns)
+        pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat), n_pairs(data))
+        if "channel_df" in data:
+            law = dist.StudentT(data["channel_df"], pred, channel_scale(data))
+        else:
+            law = dist.Normal(pred, data["sigma"])
+        return jnp.sum(data["mask"] * law.log_prob(data["obs"]))
 
     return jax.jit(f)
+
+
+def _near_one_logpdf(mu, b):
+    """log density of the non-sideswipe mu/mu0 ``1 - 0.03 u``, ``u ~ Beta(1, b)``, at ``mu`` (jax; -inf
+    outside (0.97, 1), with finite gradients there)."""
+    import jax.numpy as jnp
+
+    from .distributions import Beta
+
+    u = (1.0 - mu) / (1.0 - MU_NS_LOW)
+    inside = (u > 0.0) & (u < 1.0)
+    lp = Beta(1.0, b).log_prob(jnp.where(inside, u, 0.5)) - jnp.log(1.0 - MU_NS_LOW)
+    return jnp.where(inside, lp, -jnp.inf)
+
+
+def _open_group_terms(logit_p, lp_s, lp_ns):
+    """An open-group test's mu/mu0 log density, the mixture of the groups' laws (``lp_s``, ``lp_ns`` at its
+    mu/mu0; prior log-odds ``logit_p``), and its group's log-odds given that mu/mu0 (jax, per test).
+
+    One mu/mu0 whatever the group, the group summed out (issue 11): with a mu/mu0 site per group, the
+    unused one a pseudo-prior, the posterior of a test whose group was not clear-cut was a cross (one
+    arm each group) that NUTS crossed only at its corner; check's gate failed at full length (R-hat of
+    ``mu_ns_u`` 1.076, bulk ESS 49; 1.75 with the Bernstein e). Below 0.97 only a sideswipe is possible.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    a = jax.nn.log_sigmoid(logit_p) + lp_s
+    finite = jnp.isfinite(lp_ns)
+    b = jax.nn.log_sigmoid(-logit_p) + jnp.where(finite, lp_ns, 0.0)
+    return jnp.where(finite, jnp.logaddexp(a, b), a), jnp.where(finite, a - b, jnp.inf)
 
 
 def channel_scale(data):
@@ -343,7 +372,9 @@ def _learned_population(data, mu, u):
     Bernstein e population. (Session 18: a learned Beta e still failed the diagnostics gate in 6 of 10
     contact-moment fits under the mixed instrumentation.)
     Each test keeps both mu sites; the one its group does not use is
-    Uniform(0, 1) with no factor (an open-group test uses both).
+    Uniform(0, 1) with no factor. An open-group test's ``mu_frac`` has the groups' mixture
+    (:func:`_open_group_terms`) and its ``mu_ns_u`` no factor. Returns the summed log density and each
+    test's group log-odds given its mu/mu0 (meaningful for open-group tests).
     """
     import jax.numpy as jnp
     import numpyro
@@ -354,11 +385,11 @@ def _learned_population(data, mu, u):
     else:
         shape = _beta_hyperparameters("pop", *data["mu_ab"][0])  # about the sideswipe group prior
     log_b = numpyro.sample("mu_ns_log_b", dist.Normal(jnp.log(data["ns_b"][0]), POPULATION_SD))
-    og, ss = data["open_group"], data["sideswipe"]
+    lp, log_odds = _population_density_fn()(data["open_group"], data["sideswipe"], data["logit_p_sideswipe"],
+                                            shape, log_b, mu, u)
     if n_pairs(data):  # a vehicle-to-vehicle test is one member of its population: its vehicle-b row is left out
-        keep = _population_rows(data)
-        og, ss, mu, u = og[keep], ss[keep], mu[keep], u[keep]
-    return _population_density_fn()(og, ss, shape, log_b, mu, u)
+        lp = lp[_population_rows(data)]
+    return jnp.sum(lp), log_odds
 
 
 def _beta_hyperparameters(prefix, a0, b0):
@@ -494,18 +525,18 @@ def bernstein_logpdf(logits, x):
 
 @functools.lru_cache(maxsize=1)
 def _population_density_fn():
-    """:func:`_learned_population`'s density, jitted (why: :func:`_loglik_fn`); the sideswipe law from
+    """:func:`_learned_population`'s density per test and group log-odds, jitted (why: :func:`_loglik_fn`); the sideswipe law from
     ``shape``: (logit mean, log concentration) of a Beta, or (Bernstein logits,) (a static pytree length)."""
     import jax
     import jax.numpy as jnp
 
     from .distributions import Beta
 
-    def f(open_group, sideswipe, shape, log_b, mu, u):
+    def f(open_group, sideswipe, logit_p, shape, log_b, mu, u):  # per test: (log density, group log-odds)
         lp_s = _beta_mean_conc(*shape).log_prob(mu) if len(shape) == 2 else bernstein_logpdf(shape[0], mu)
-        lp_ns = Beta(1.0, jnp.exp(log_b)).log_prob(u)
-        # an open-group test carries both laws (the mixture in model); a known one only its group's
-        return jnp.sum(jnp.where(open_group, lp_s + lp_ns, jnp.where(sideswipe, lp_s, lp_ns)))
+        b = jnp.exp(log_b)
+        lp_open, log_odds = _open_group_terms(logit_p, lp_s, _near_one_logpdf(mu, b))
+        return jnp.where(open_group, lp_open, jnp.where(sideswipe, lp_s, Beta(1.0, b).log_prob(u))), log_odds
 
     return jax.jit(f)
 
@@ -568,7 +599,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
         # warm-up re-estimated the 161-dimensional block from windows of 25-100 draws, rank-deficient, and
         # spent 280 000-350 000 leapfrog steps per chain at a step size near 0.007 (bench/bench_check.py,
         # issue 12). The base fit, diagonal, still adapts its mass.
-        pilot = _uses_pilot(effects, mixture)
+        pilot = _uses_pilot(effects)
         kernel = NUTS(functools.partial(model, effects=effects, population=settings.population, mixture=mixture,
                                         learn_e=learn_e),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
@@ -580,9 +611,9 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
     return _SAMPLERS[key]
 
 
-def _uses_pilot(effects, mixture):
-    """Whether a fit takes its fixed mass from a pilot run (a confirming fit, no open-group tests; see run_nuts)."""
-    return bool(effects) and not mixture
+def _uses_pilot(effects):
+    """Whether a fit takes its fixed mass from a pilot run (a confirming fit; see run_nuts)."""
+    return bool(effects)
 
 
 def _dense_blocks(effects):
@@ -660,26 +691,23 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
     contact-moment databases the fits passed the diagnostics in 6 without
     thinning (bulk ESS of lambda down to 261), 7 thinned by 2 and 9 thinned by
     3 (docs/criticism.md); a second pilot did not help. A database with
-    open-group tests (the group mixture) keeps numpyro's start and adaptation:
-    its per-test groups make the posterior multimodal, and from one mode's
-    Laplace start a short run's chains disagreed (R-hat of u 1.17,
-    tests/test_check_records.py).
+    open-group tests starts so too since session 22 (one mu/mu0 site per open
+    test, :func:`_open_group_terms`): with a site per group its posterior was
+    a cross, and from the Laplace start a short run's chains disagreed (R-hat
+    of u 1.17); now the full-length fit passes the gate from it
+    (bench/bench_check_open.py: min bulk ESS 1431, against 889 from numpyro's start).
     """
     import jax
 
     from .inference import laplace_start_items, one_blas_thread, run_mcmc
 
-    mixture = bool(np.any(data["open_group"]))
-    if mixture:  # numpyro's own start and adaptation: see the docstring
-        run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=extra_fields)
-        return
     with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
         init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects),
                                          pairs_of(data))
         # numpyro reads the initial mass at each run's init, so one compiled sampler per shape serves every database
         mcmc.sampler._inverse_mass_matrix = mass
         key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
-        if _uses_pilot(effects, mixture):  # the sampler was built without mass adaptation (_sampler)
+        if _uses_pilot(effects):  # the sampler was built without mass adaptation (_sampler)
             run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init,
                      collect_warmup=True)
             mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
