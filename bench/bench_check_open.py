@@ -41,8 +41,9 @@ def main():
     data, meta = C.prepare(records, settings)
     t0 = time.perf_counter()
     f = C.fit(data, (), settings)
+    problems = C.diagnostics_problems(f, meta["arrays"]["test_id"])
     print(f"{'IIHS, every group withheld' if args.iihs else 'synthetic, 12 of 40 groups withheld'}; e prior "
-          f"{args.e_prior}: {time.perf_counter() - t0:.0f} s; gate: {'; '.join(C.diagnostics_problems(f)) or 'passed'}; "
+          f"{args.e_prior}: {time.perf_counter() - t0:.0f} s; gate: {'; '.join(problems) or 'passed'}; "
           f"divergences {f.diagnostics['divergences']}")
     for site, r in f.diagnostics["max_r_hat"].items():
         print(f"  {site:<16} max R-hat {r:.3f}  min bulk ESS {f.diagnostics['min_ess'][site]:6.0f}")

@@ -99,3 +99,18 @@ def test_score_is_the_gradient_of_the_student_log_likelihood(records):
 def test_unknown_channels_are_refused(records):
     with pytest.raises(InputError, match=r"channels: expected one of \('normal', 'student'\), got 'cauchy'"):
         C.prepare(records, C.Settings(channels="cauchy"))
+
+
+def test_a_failed_gate_names_the_test_where_a_per_test_site_mixes_worst(records):
+    """A check fit's diagnostics say which test's site failed (session 22: the IIHS open-group fit's R-hat of
+    mu_frac 1.023 named no test). Draws whose two chains disagree on one test's mu/mu0 only."""
+    data, meta = C.prepare(records, C.Settings())
+    samples = {k: v.copy() for k, v in _prior_draws(data, n_draws=400).items()}
+    ids = meta["arrays"]["test_id"]
+    samples["mu_frac"][1, :, 3] = np.clip(samples["mu_frac"][1, :, 3] + 0.3, 0.0, 1.0)  # chain 2 elsewhere
+    samples["k"][1, :100, 6] = samples["k"][1, 0, 6]  # chain 2 stuck for a quarter of its draws: low ESS
+    fit = C.criticise(data, (), samples)
+    problems = C.diagnostics_problems(fit, ids)
+    assert any(p.startswith("R-hat of mu_frac") and f"at test {ids[3]} " in p for p in problems), problems
+    assert any(p.startswith("bulk ESS of k") and f"at test {ids[6]} " in p for p in problems), problems
+    assert not any("at test" in p for p in C.diagnostics_problems(fit))  # without the ids, no names

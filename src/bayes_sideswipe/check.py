@@ -46,6 +46,7 @@ K_PRIOR = (1.45, 0.12, 1.0, 1.9)  # radius of gyration (m) when a record has no 
 POPULATION_SD = 1.0  # sd of the hyperpriors about the group priors (logit mean, log concentration, log b)
 E_BASIS = 8  # Bernstein basis size of e_prior="bernstein" (Beta(j, E_BASIS + 1 - j), j = 1..E_BASIS; _bernstein_e)
 E_BASIS_FLOOR = 0.05  # share of a uniform spread over the basis in the centre of its weights (no weight near 0)
+TEST_SITES = ("e", "mu_frac", "mu_ns_u", "phi_z", "k", "d_z")  # the model's per-test sites (its plate)
 CHANNEL_DF = 5.0  # degrees of freedom of channels="student" (sd = the stated sigma; see channel_scale)
 
 
@@ -801,7 +802,10 @@ def criticise(data, effects, samples, diverging=0):
     summ = summary({k: samples[k] for k in sites}, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
-    diagnostics = {"divergences": diverging, "max_r_hat": rhat, "min_ess": ess}
+    # the row (test) where a per-test site mixes worst, so that a failed gate names it
+    worst = {k: {"r_hat": int(np.nanargmax(summ[k]["r_hat"])), "ess": int(np.nanargmin(summ[k]["n_eff"]))}
+             for k in sites if k in TEST_SITES}
+    diagnostics = {"divergences": diverging, "max_r_hat": rhat, "min_ess": ess, "worst_row": worst}
     effect_summary = {}
     for name, draws in eff.items():
         effect_summary[name] = {"mean": float(np.mean(draws)), "median": float(np.median(draws)),
@@ -820,20 +824,26 @@ def _psis(log_ratios):
     return lw - logsumexp(lw, axis=-1, keepdims=True), np.asarray(khat)
 
 
-def diagnostics_problems(fit_):
-    """Diagnostics failures of a check fit (the thresholds of :mod:`bayes_sideswipe.criticism`)."""
+def diagnostics_problems(fit_, test_ids=None):
+    """Diagnostics failures of a check fit (the thresholds of :mod:`bayes_sideswipe.criticism`); with
+    ``test_ids`` (one per row), a per-test site's failure names the test where it is worst."""
     from .criticism import ESS_MIN, RHAT_MAX
 
     d = fit_.diagnostics
+    worst = d.get("worst_row", {})
+
+    def where(site, stat):
+        return f" at test {test_ids[worst[site][stat]]}" if test_ids is not None and site in worst else ""
+
     out = []
     if d["divergences"]:
         out.append(f"{d['divergences']} divergent transitions")
     for site, r in d["max_r_hat"].items():
         if not r <= RHAT_MAX:
-            out.append(f"R-hat of {site} up to {r:.3f} (> {RHAT_MAX})")
+            out.append(f"R-hat of {site} up to {r:.3f}{where(site, 'r_hat')} (> {RHAT_MAX})")
     for site, e in d["min_ess"].items():
         if not e >= ESS_MIN:
-            out.append(f"bulk ESS of {site} down to {e:.0f} (< {ESS_MIN})")
+            out.append(f"bulk ESS of {site} down to {e:.0f}{where(site, 'ess')} (< {ESS_MIN})")
     return out
 
 
@@ -1294,6 +1304,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     """
     log = log or (lambda *_: None)
     data, meta = prepare(records, settings, source=source)
+    ids = meta["arrays"]["test_id"]  # one per row (a vehicle-to-vehicle test's two rows share theirs)
     log(f"fitting the base model on {tests_counted(len(meta['arrays']['test_id']), meta['arrays']['n_pairs'])}")
     current = fit(data, (), settings, progress=progress)
     base = current
@@ -1321,7 +1332,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
                                                        for r in ranking],
                       "elpd_diff": d, "elpd_diff_se": se, "accepted": accepted,
                       "rmse_before": rmse(current), "rmse_after": rmse(trial),
-                      "effect_sizes": trial.effect_summary, "diagnostics": diagnostics_problems(trial),
+                      "effect_sizes": trial.effect_summary, "diagnostics": diagnostics_problems(trial, ids),
                       "loo_warnings": loo_warnings(trial)})
         if not accepted:
             break
@@ -1332,8 +1343,8 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
         "instruments": dict(zip(("every_test", "some_tests"), I.present_instruments(meta["arrays"]))),
         "tests": meta["arrays"]["test_id"], "vehicle_to_vehicle_tests": meta["arrays"]["n_pairs"],
         "skipped_tests": meta["arrays"]["skipped"], "base": verdict(base, meta),
-        "base_diagnostics": diagnostics_problems(base), "final_model": [x.name for x in current.effects],
-        "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current),
+        "base_diagnostics": diagnostics_problems(base, ids), "final_model": [x.name for x in current.effects],
+        "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current, ids),
         "p_sideswipe": {"base": p_sideswipe(base, data, meta["arrays"]["test_id"]),
                         "final": p_sideswipe(current, data, meta["arrays"]["test_id"])},
         "steps": steps, "history": history, "identifiability": ident,
