@@ -11,13 +11,15 @@ import pytest
 from bayes_sideswipe import database
 
 
-# Test modules by measured worker seconds, longest first (clean-clone run of 2026-12-21 with the compile log;
+# Test modules by measured worker seconds, longest first (run of 2026-12-23 with the compile log;
 # `python bench/suite_time.py LOG` prints the module table to refresh this from). Modules not listed follow,
-# in collection order.
-LONGEST_FIRST = ("test_batch", "test_priors_update", "test_check_null", "test_check", "test_reconstruct",
-                 "test_trajectory", "test_hierarchical", "test_priors_safety", "test_check_cli", "test_validate",
-                 "test_report", "test_check_records", "test_cli", "test_analysis", "test_distributions",
-                 "test_check_sampler", "test_video", "test_doe", "test_pim")
+# in collection order. (test_check_pairs, 166 s, was not listed and ran last, after the other worker had
+# finished: the suite's tail.)
+LONGEST_FIRST = ("test_batch", "test_priors_update", "test_check", "test_check_null", "test_trajectory",
+                 "test_check_cli", "test_hierarchical", "test_priors_safety", "test_check_pairs", "test_reconstruct",
+                 "test_validate", "test_report", "test_check_records", "test_cli", "test_analysis",
+                 "test_check_sampler", "test_video", "test_doe", "test_distributions", "test_pim",
+                 "test_check_channels", "test_check_population")
 
 
 def pytest_configure(config):
