@@ -36,7 +36,7 @@ def test_open_group_chains_agree(open_fit):
     """An open-group test's mu/mu0 is one site, its group summed out (check._open_group_terms). With a site per
     group (session 21) this short run's R-hat of mu_frac reached 1.052 with the Bernstein e, and at check's full
     length the gate failed (R-hat 1.75, bulk ESS 7, 8 divergences); now, full length, max R-hat 1.003, bulk ESS
-    >= 889, no divergence (python bench/bench_check_open.py)."""
+    >= 1431, no divergence (python bench/bench_check_open.py)."""
     f = open_fit[0]
     # a short run: too short for check's ESS gate (400), so only the chains' agreement is asked, on every site
     assert max(f.diagnostics["max_r_hat"].values()) < 1.05, f.diagnostics["max_r_hat"]
@@ -49,6 +49,9 @@ def test_open_group_tests_get_their_group_from_the_data(open_fit):
     assert list(p) == list(truth.test_id)
     print({t: (round(q, 3), g, round(m, 3)) for (t, q), g, m in zip(p.items(), truth.group, truth.mu_frac)})
     prob = np.asarray(list(p.values()))
+    # p is the mean of each draw's P(sideswipe | mu/mu0); the share of the groups drawn from it agrees
+    drawn = f.samples["sideswipe_z"].reshape(-1, data["obs"].shape[0])[:, :OPEN].mean(0)
+    np.testing.assert_allclose(prob, drawn, atol=0.1)
     clear_s = (truth.group == "sideswipe").to_numpy() & (truth.mu_frac < 0.9).to_numpy()
     ns = (truth.group == "non_sideswipe").to_numpy()
     assert clear_s.sum() >= 3 and ns.sum() >= 3  # the database has both kinds among the open tests

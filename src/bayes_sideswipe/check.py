@@ -225,10 +225,13 @@ def mu_used(samples, data):
 
 
 def p_sideswipe(fit_, data, test_ids):
-    """Posterior P(sideswipe) of each open-group test (``{test_id: p}``; empty when every group is given)."""
-    if "sideswipe_z" not in fit_.samples:
+    """Posterior P(sideswipe) of each open-group test (``{test_id: p}``; empty when every group is given).
+
+    The mean over draws of each draw's conditional P(sideswipe | mu/mu0) (Rao-Blackwellised: less Monte
+    Carlo error than the share of drawn groups, the same expectation)."""
+    if "sideswipe_p" not in fit_.samples:
         return {}
-    p = fit_.samples["sideswipe_z"].reshape(-1, len(test_ids)).mean(0)
+    p = fit_.samples["sideswipe_p"].reshape(-1, len(test_ids)).mean(0)
     return {t: float(q) for t, q, o in zip(test_ids, p, data["open_group"]) if o}
 
 
@@ -667,7 +670,8 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
 
         log_odds = samples.pop("group_log_odds")
         rng = np.random.default_rng(settings.seed)
-        samples["sideswipe_z"] = rng.random(log_odds.shape) < expit(log_odds)
+        samples["sideswipe_p"] = expit(log_odds)  # P(sideswipe | the draw's mu/mu0): p_sideswipe averages it
+        samples["sideswipe_z"] = rng.random(log_odds.shape) < samples["sideswipe_p"]
     diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
     return criticise(data, effects, samples, diverging)
 
@@ -798,7 +802,7 @@ def criticise(data, effects, samples, diverging=0):
     interval = np.stack([np.quantile(rep, 0.05, axis=0), np.quantile(rep, 0.95, axis=0)], -1)
     ppc_p[~mask] = np.nan
     # phi_z, d_z: prior-only where phi or d is fixed; sideswipe_z: a group drawn from the (diagnosed) continuous sites
-    sites = [k for k in samples if k not in ("phi_z", "d_z", "sideswipe_z")]
+    sites = [k for k in samples if k not in ("phi_z", "d_z", "sideswipe_z", "sideswipe_p")]
     summ = summary({k: samples[k] for k in sites}, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
