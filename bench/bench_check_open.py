@@ -12,6 +12,7 @@ P(sideswipe) beside its true group (and, synthetic, its mu/mu0), and how many co
 """
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -51,7 +52,7 @@ def main():
     right = 0
     for (test, q), group, mu in zip(p.items(), truth.group, truth.mu_frac):
         right += (q > 0.5) == (group == "sideswipe")
-        print(f"  {test}: P(sideswipe) {q:.3f}  (truth {group}" + ("" if mu != mu else f", mu/mu0 {mu:.3f}") + ")")
+        print(f"  {test}: P(sideswipe) {q:.3f}  (truth {group}" + ("" if math.isnan(mu) else f", mu/mu0 {mu:.3f}") + ")")
     print(f"on their group's side (P > 0.5 for a sideswipe, < 0.5 otherwise): {right} of {len(p)}")
 
 
