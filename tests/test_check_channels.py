@@ -39,7 +39,7 @@ def _prior_draws(data, n_draws=60):
     import jax
     from numpyro.infer import Predictive
 
-    sites = ("e", "mu_frac", "mu_ns_u", "phi_z", "k", "d_z")
+    sites = C.TEST_SITES
     draws = Predictive(C.model, num_samples=n_draws, return_sites=sites)(jax.random.PRNGKey(0), data, (), "learned")
     return {k: np.asarray(draws[k]).reshape((2, n_draws // 2, -1)) for k in sites}
 

@@ -1309,7 +1309,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     log = log or (lambda *_: None)
     data, meta = prepare(records, settings, source=source)
     ids = meta["arrays"]["test_id"]  # one per row (a vehicle-to-vehicle test's two rows share theirs)
-    log(f"fitting the base model on {tests_counted(len(meta['arrays']['test_id']), meta['arrays']['n_pairs'])}")
+    log(f"fitting the base model on {tests_counted(len(ids), meta['arrays']['n_pairs'])}")
     current = fit(data, (), settings, progress=progress)
     base = current
     history = [history_row("base (rigid-body PIM)", current, meta)]
@@ -1345,12 +1345,11 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
     return {
         "source": source, "priors": meta["priors"], "settings": settings.__dict__,
         "instruments": dict(zip(("every_test", "some_tests"), I.present_instruments(meta["arrays"]))),
-        "tests": meta["arrays"]["test_id"], "vehicle_to_vehicle_tests": meta["arrays"]["n_pairs"],
+        "tests": ids, "vehicle_to_vehicle_tests": meta["arrays"]["n_pairs"],
         "skipped_tests": meta["arrays"]["skipped"], "base": verdict(base, meta),
         "base_diagnostics": diagnostics_problems(base, ids), "final_model": [x.name for x in current.effects],
         "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current, ids),
-        "p_sideswipe": {"base": p_sideswipe(base, data, meta["arrays"]["test_id"]),
-                        "final": p_sideswipe(current, data, meta["arrays"]["test_id"])},
+        "p_sideswipe": {"base": p_sideswipe(base, data, ids), "final": p_sideswipe(current, data, ids)},
         "steps": steps, "history": history, "identifiability": ident,
         "conclusion": conclude(first_ranking, steps, ident, settings.alpha, candidates) if candidates else None,
         "_fits": {"base": base, "final": current}, "_meta": meta, "_data": data,
