@@ -70,6 +70,7 @@ class Settings:
     # prior's Beta) or "learned" (a Beta population learned from them, :func:`_learned_e`); see prepare
     channels: str = "normal"  # each measured value about its prediction: "normal" (sd sigma) or "student"
     # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale)
+    discrepancy: bool = False  # a learned extra sd per channel, added to each sigma in quadrature (model, with_tau)
 
 
 POPULATIONS = ("fixed", "learned", "bernstein")
@@ -144,6 +145,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         model_data["mu_basis_centre"] = bernstein_centre(*model_data["mu_ab"][0])
     if settings.channels == "student":  # its presence switches every channel density (model, criticise, score tests)
         model_data["channel_df"] = np.asarray(CHANNEL_DF)
+    if settings.discrepancy:  # its presence adds the tau site (model) and widens sigma wherever it is used
+        model_data["tau_scale"], model_data["tau_on"] = discrepancy_scale(arrays["sigma"], arrays["mask"])
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
     return model_data, meta
 
@@ -257,6 +260,8 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     from .distributions import Beta
 
     flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
+    if "tau_scale" in data:  # Settings.discrepancy: one extra sd per channel, shared by the tests
+        data = with_tau(data, numpyro.sample("tau", dist.HalfNormal(data["tau_scale"])))
     n = data["obs"].shape[0]
     loc, sd, lo, hi = K_PRIOR
     learned = population in ("learned", "bernstein")
@@ -341,6 +346,47 @@ def _open_group_terms(logit_p, lp_s, lp_ns):
     finite = jnp.isfinite(lp_ns)
     b = jax.nn.log_sigmoid(-logit_p) + jnp.where(finite, lp_ns, 0.0)
     return jnp.where(finite, jnp.logaddexp(a, b), a), jnp.where(finite, a - b, jnp.inf)
+
+
+def discrepancy_scale(sigma, mask):
+    """Prior scales of the channels' discrepancies tau (HalfNormal) and which channels carry one.
+
+    A channel's scale is the median stated sigma of its measured values: the prior median of tau is
+    then 0.67 of a typical instrument sd, room for a misfit of the instruments' size that no effect
+    explains (issue 11: nuisance a little off the model). A channel measured by no test has no tau
+    (``on`` 0; its scale 1 keeps the prior proper): the instruments that identifiability adds are
+    judged at their stated sigma.
+    """
+    on = (np.asarray(mask) > 0).any(0)
+    scale = np.asarray([np.median(np.asarray(sigma)[np.asarray(mask)[:, c] > 0, c]) if on[c] else 1.0
+                        for c in range(len(on))])
+    return scale, on.astype(float)
+
+
+def with_tau(data, tau):
+    """``data`` with each sigma widened by its channel's discrepancy in quadrature, ``sqrt(sigma^2 + tau^2)``.
+
+    ``tau``: (C,) gives sigma's shape (n, C); (S, C), one per draw, gives (S, n, C). numpy or jax.
+    """
+    return dict(data, sigma=(data["sigma"] ** 2 + (data["tau_on"] * tau)[..., None, :] ** 2) ** 0.5)
+
+
+def at_tau(data, samples):
+    """``data`` at the fit's median discrepancy (the score tests' sigma); ``data`` itself without one."""
+    if "tau" not in samples:
+        return data
+    tau = np.asarray(samples["tau"])
+    return with_tau(data, np.median(tau.reshape((-1,) + tau.shape[2:]), 0))
+
+
+def discrepancy_summary(fit_, data):
+    """Each measured channel's discrepancy tau (median, 90 % interval, prior scale; SI), or None without one."""
+    if "tau" not in fit_.samples:
+        return None
+    tau = np.asarray(fit_.samples["tau"]).reshape(-1, np.shape(fit_.samples["tau"])[-1])
+    return {c: {"median": float(np.median(tau[:, j])), "eti90": [float(q) for q in np.quantile(tau[:, j], [0.05, 0.95])],
+                "prior_scale": float(data["tau_scale"][j])}
+            for j, c in enumerate(I.CHANNELS) if data["tau_on"][j] > 0}
 
 
 def channel_scale(data):
@@ -589,7 +635,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
     learn_e = settings.e_prior if settings.e_prior in ("learned", "bernstein") else None
     # CONFIRM_THINNING is in the key: a bench that changes it in-process must not get a sampler of the old length
     key = (tuple(id(x) for x in effects), settings.chains, settings.warmup, settings.draws, settings.target_accept, n,
-           settings.population, mixture, CONFIRM_THINNING, pairs, learn_e, settings.channels)
+           settings.population, mixture, CONFIRM_THINNING, pairs, learn_e, settings.channels, settings.discrepancy)
     if key not in _SAMPLERS:
         # Shared effect parameters trade off against every test's phi (a moment vs a moved impact
         # centre), mu/mu0 (a moment vs less tangential impulse) and e: one dense mass-matrix block
@@ -772,11 +818,12 @@ def criticise(data, effects, samples, diverging=0):
     pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff,
                                                      pairs_of(data)))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
-    # The channel law standardised: Normal, or Student-t in units of its scale (channel_scale)
+    # The channel law standardised: Normal, or Student-t in units of its scale (channel_scale), each
+    # draw's own with a discrepancy: (S, n, C), else (1, n, C)
     law = stats.t(data["channel_df"]) if "channel_df" in data else stats.norm()
-    scale = channel_scale(data)
-    ts = (obs[None] - pred) / scale[None]
-    ll_c = np.where(mask[None], law.logpdf(ts) - np.log(scale[None]), 0.0)
+    scale = channel_scale(with_tau(data, flat["tau"]) if "tau" in flat else dict(data, sigma=sigma[None]))
+    ts = (obs[None] - pred) / scale
+    ll_c = np.where(mask[None], law.logpdf(ts) - np.log(scale), 0.0)
     loglik = ll_c.sum(-1)  # (S, n)
     # Leave one *measurement* out: is each measured value predicted by the test's other
     # measurements and the population? (Leaving a whole test out would send its own
@@ -794,16 +841,21 @@ def criticise(data, effects, samples, diverging=0):
     mean_loo = np.sum(w * pred_items, axis=1)
     var_loo = np.sum(w * (pred_items - mean_loo[:, None]) ** 2, axis=1)
     z_loo = np.full((n, C), np.nan)
+    # against the stated sigma, not the discrepancy's too: the error a missing effect leaves, in the
+    # instruments' units, falls when the effect is added whatever tau absorbed
     z_loo[ii, cc] = (obs[ii, cc] - mean_loo) / np.sqrt(sigma[ii, cc] ** 2 + var_loo)
     ppc = law.cdf(ts).mean(0)
     ppc_p = 2 * np.minimum(ppc, 1 - ppc)
     rng = np.random.default_rng(0)
-    rep = pred + scale[None] * law.rvs(size=pred.shape, random_state=rng)
+    rep = pred + scale * law.rvs(size=pred.shape, random_state=rng)
     interval = np.stack([np.quantile(rep, 0.05, axis=0), np.quantile(rep, 0.95, axis=0)], -1)
     ppc_p[~mask] = np.nan
     # phi_z, d_z: prior-only where phi or d is fixed; sideswipe_z: a group drawn from the (diagnosed) continuous sites
     sites = [k for k in samples if k not in ("phi_z", "d_z", "sideswipe_z", "sideswipe_p")]
-    summ = summary({k: samples[k] for k in sites}, group_by_chain=True)
+    diagnosed = {k: samples[k] for k in sites}
+    if "tau" in samples:  # a channel no test measures has a prior-only tau (its sigma is not widened)
+        diagnosed["tau"] = samples["tau"][..., np.asarray(data["tau_on"]) > 0]
+    summ = summary(diagnosed, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
     # the row (test) where a per-test site mixes worst, so that a failed gate names it
@@ -1025,6 +1077,7 @@ def score_tests(fit_, data, candidates):
     """Rank candidate effects by the score (LM) test at their null value; returns a list of dicts, best first."""
     from scipy.stats import chi2
 
+    data = at_tau(data, fit_.samples)  # with a discrepancy, the channels' sd at its posterior median
     theta, current = _point(fit_, data)
     prec = _prior_precision(data, fit_.samples)
     rows = []
@@ -1336,7 +1389,8 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
                                                        for r in ranking],
                       "elpd_diff": d, "elpd_diff_se": se, "accepted": accepted,
                       "rmse_before": rmse(current), "rmse_after": rmse(trial),
-                      "effect_sizes": trial.effect_summary, "diagnostics": diagnostics_problems(trial, ids),
+                      "effect_sizes": trial.effect_summary, "discrepancy": discrepancy_summary(trial, data),
+                      "diagnostics": diagnostics_problems(trial, ids),
                       "loo_warnings": loo_warnings(trial)})
         if not accepted:
             break
@@ -1350,6 +1404,7 @@ def run_check(records, candidates, settings=Settings(), *, source="<tests>", pro
         "base_diagnostics": diagnostics_problems(base, ids), "final_model": [x.name for x in current.effects],
         "final": verdict(current, meta), "final_diagnostics": diagnostics_problems(current, ids),
         "p_sideswipe": {"base": p_sideswipe(base, data, ids), "final": p_sideswipe(current, data, ids)},
+        "discrepancy": {"base": discrepancy_summary(base, data), "final": discrepancy_summary(current, data)},
         "steps": steps, "history": history, "identifiability": ident,
         "conclusion": conclude(first_ranking, steps, ident, settings.alpha, candidates) if candidates else None,
         "_fits": {"base": base, "final": current}, "_meta": meta, "_data": data,

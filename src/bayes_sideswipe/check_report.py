@@ -64,6 +64,13 @@ def to_json(report):
     return _plain(report)
 
 
+def _tau_text(taus):
+    """One line of the discrepancy's extra sd per channel (check.discrepancy_summary), SI units."""
+    return ("extra sd per channel, median [90 %] (prior scale): "
+            + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] ({t['prior_scale']:.3g})"
+                        for c, t in taus.items()))
+
+
 def format_check(report):
     """Terminal text: verdict, where the model fails, ranking, before -> after, identifiability."""
     b = report["base"]
@@ -99,6 +106,8 @@ def format_check(report):
         shown = b["tests"][:12]
         lines.append("  tests: " + "; ".join(f"{t['test_id']} ({', '.join(t['channels'])})" for t in shown)
                      + (f"; ... {len(b['tests']) - 12} more" if len(b["tests"]) > 12 else ""))
+    if (report.get("discrepancy") or {}).get("base"):
+        lines.append("  model discrepancy (base): " + _tau_text(report["discrepancy"]["base"]))
     open_p = (report.get("p_sideswipe") or {}).get("final") or {}
     if open_p:  # records without a group: the mixture's posterior (check.prepare)
         lines.append("  no group given; P(sideswipe) in the final model: "
@@ -119,6 +128,8 @@ def format_check(report):
                      f"{step['rmse_after']:.2f}")
         for name, e in step["effect_sizes"].items():
             lines.append(f"  {name} = {e['median']:.4g}   90 %: {e['eti90'][0]:.4g} to {e['eti90'][1]:.4g}")
+        if step.get("discrepancy"):
+            lines.append("  model discrepancy: " + _tau_text(step["discrepancy"]))
         if step["accepted"] and step["effect"] in none_size:
             lines.append(f"  kept, but its size is consistent with none: every 90 % interval of {step['effect']} "
                          "contains its null value")
@@ -310,6 +321,9 @@ def add_cli_arguments(p):
     p.add_argument("--channels", choices=("normal", "student"), default="normal",
                    help="each measured value about its prediction: Normal with its sigma (default) or Student-t "
                         "(5 df) with that sd, heavier-tailed so one outlying test weighs less")
+    p.add_argument("--discrepancy", action="store_true",
+                   help="learn a model discrepancy: an extra sd per channel, shared by the tests, added to each "
+                        "sigma in quadrature (HalfNormal prior, scale the channel's median sigma)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)
@@ -332,7 +346,8 @@ def run_cli(args):
         records, source = load_barrier_tests(), "shipped IIHS barrier tests (Appendix 2, Part 1)"
     given = {k: getattr(args, k) for k in ("chains", "warmup", "draws", "max_effects") if getattr(args, k) is not None}
     settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), population=args.population,
-                        e_prior=args.e_prior, channels=args.channels, **given)
+                        e_prior=args.e_prior, channels=args.channels,
+                        discrepancy=args.discrepancy, **given)
     report = run_check(records, candidates, settings, source=source, progress=not args.no_progress,
                        log=lambda m: print(m, file=sys.stderr))
     print(format_check(report))

@@ -31,7 +31,8 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "marker_offset": {"dx": 0.35, "dy": 0.25}, "gyro_bias": {"bias": 0.05}, "video_scale": {"s": 0.05},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
-COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "flagged",
+COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "discrepancy",
+           "flagged",
            "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason",
            "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
@@ -59,6 +60,7 @@ class Job:
     population: str = "learned"  # check.Settings.population
     e_prior: str = "bernstein"  # check.Settings.e_prior
     channels: str = "normal"  # check.Settings.channels
+    discrepancy: bool = False  # check.Settings.discrepancy
 
 
 def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
@@ -88,7 +90,7 @@ def job_database(job, by_name):
                                         seed=100 + job.seed, nuisance=job.nuisance, pairs=job.pairs)
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], max_effects=1, chains=job.chains,
                           warmup=job.warmup, draws=job.draws, population=job.population, e_prior=job.e_prior,
-                          channels=job.channels)
+                          channels=job.channels, discrepancy=job.discrepancy)
     return records, truth_params, settings, truth
 
 
@@ -111,7 +113,7 @@ def sweep_task(job):
                              for k, v in step["effect_sizes"].items() for lo, hi in [v["eti90"]])
         return {"effect": job.effect, "size": job.size, "seed": job.seed, "level": job.level, "pairs": job.pairs,
                 "nuisance": job.nuisance, "population": job.population, "e_prior": job.e_prior,
-                "channels": job.channels, "flagged": bool(rep["base"]["fails"]),
+                "channels": job.channels, "discrepancy": job.discrepancy, "flagged": bool(rep["base"]["fails"]),
                 "first": step["ranking"][0]["effect"] == job.effect,
                 "kept": kept, "named": rep["conclusion"]["named"] == job.effect, "cover90": bool(cover),
                 "any_kept": bool(step["accepted"]), "rmse_before": float(step["rmse_before"]),
@@ -208,6 +210,8 @@ def add_cli_arguments(p):
                         "the group prior's Beta or a learned Beta population")
     p.add_argument("--channels", choices=("normal", "student"), default="normal",
                    help="check's channel law: Normal (default) or Student-t with 5 df (check.Settings.channels)")
+    p.add_argument("--discrepancy", action="store_true",
+                   help="check learns an extra sd per channel (check.Settings.discrepancy)")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
@@ -223,7 +227,7 @@ def run_cli(args):
                     first_seed=args.first_seed, user=args.user, n_tests=args.n_tests, pairs=args.pairs,
                     level=args.level, nuisance=args.nuisance, chains=args.chains, warmup=args.warmup,
                     draws=args.draws, population=args.population, e_prior=args.e_prior,
-                    channels=args.channels)
+                    channels=args.channels, discrepancy=args.discrepancy)
     t0 = time.perf_counter()
     done = []
 

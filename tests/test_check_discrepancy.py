@@ -1,0 +1,106 @@
+"""check's model discrepancy (``Settings.discrepancy``; issue 11): an extra sd per channel, learned, added to
+each sigma in quadrature in the model, the criticism and the score tests."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from bayes_sideswipe import check as C
+from bayes_sideswipe import instruments as I
+
+
+@pytest.fixture(scope="module")
+def records():
+    from bayes_sideswipe import synthetic
+
+    return synthetic.generate(10, seed=5, nuisance="off", level="mixed")[0]
+
+
+def _prior_draws(data, n_draws=60):
+    """The model's sites under its prior (learned populations), as (2 chains, draws) samples."""
+    import jax
+    from numpyro.infer import Predictive
+
+    sites = C.TEST_SITES + ("tau",)
+    draws = Predictive(C.model, num_samples=n_draws, return_sites=sites)(jax.random.PRNGKey(0), data, (), "learned")
+    return {k: np.asarray(draws[k]).reshape((2, n_draws // 2) + np.shape(draws[k])[1:]) for k in sites}
+
+
+def test_prior_scale_is_each_measured_channels_median_sigma(records):
+    data, _ = C.prepare(records, C.Settings(discrepancy=True))
+    off, _ = C.prepare(records, C.Settings())
+    assert "tau_scale" not in off  # the default model has no tau site, its data and compiled fits unchanged
+    sigma, mask = data["sigma"], data["mask"] > 0
+    for j, c in enumerate(I.CHANNELS):
+        if mask[:, j].any():
+            assert data["tau_on"][j] == 1 and data["tau_scale"][j] == np.median(sigma[mask[:, j], j]), c
+        else:  # measured by no test ("mixed" has no gyro or accelerometer): no discrepancy
+            assert data["tau_on"][j] == 0, c
+    assert data["tau_on"].sum() < len(I.CHANNELS)
+    wide = C.with_tau(data, np.full(len(I.CHANNELS), 0.3))["sigma"]
+    on = data["tau_on"] > 0
+    np.testing.assert_allclose(wide[:, on], np.sqrt(sigma[:, on] ** 2 + 0.09))
+    np.testing.assert_array_equal(wide[:, ~on], sigma[:, ~on])
+
+
+def test_criticism_uses_each_draws_widened_sigma_as_the_model_does(records):
+    """criticise's per-test log likelihood is the Normal with sd sqrt(sigma^2 + tau^2) of each draw's tau, which
+    is the model's likelihood (``_loglik_fn`` on :func:`check.with_tau`'s data)."""
+    data, _ = C.prepare(records, C.Settings(discrepancy=True))
+    samples = _prior_draws(data)
+    assert samples["tau"].shape == (2, 30, len(I.CHANNELS))
+    fit = C.criticise(data, (), samples)
+    flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
+    m = data["mask"] > 0
+    loglik = C._loglik_fn(())
+    for s in (0, 17, 59):
+        mu_ns = 1.0 - (1.0 - C.MU_NS_LOW) * flat["mu_ns_u"][s]
+        phi = C.local_params(flat["phi_z"][s], data["phi_nom"], data["phi_sd"])
+        d = C.local_params(flat["d_z"][s], data["d_nom"], data["d_sd"])
+        wide = C.with_tau(data, flat["tau"][s])
+        total = loglik(wide, flat["e"][s], flat["mu_frac"][s], mu_ns, phi, flat["k"][s], d, {})
+        assert fit.loglik[s].sum() == pytest.approx(float(total), rel=1e-10)
+        sd = np.sqrt(data["sigma"] ** 2 + (data["tau_on"] * flat["tau"][s]) ** 2)
+        by_hand = stats.norm(fit.pred[s][m], sd[m]).logpdf(data["obs"][m]).sum()
+        assert fit.loglik[s].sum() == pytest.approx(by_hand, rel=1e-10)
+    # tau is diagnosed (R-hat, ESS) where a channel is measured
+    assert "tau" in fit.diagnostics["max_r_hat"] and "tau" in fit.diagnostics["min_ess"]
+
+
+def test_score_tests_take_the_fits_median_discrepancy(records):
+    from bayes_sideswipe import effects as E
+
+    data, _ = C.prepare(records, C.Settings(discrepancy=True))
+    samples = _prior_draws(data)
+    fit = C.criticise(data, (), samples)
+    median = np.median(samples["tau"].reshape(-1, len(I.CHANNELS)), 0)
+    cands = E.load_effects(["contact_moment", "tire_impulse"])
+    by_hand = dict(data, sigma=np.sqrt(data["sigma"] ** 2 + (data["tau_on"] * median) ** 2))
+    got = {r["effect"]: r["lm"] for r in C.score_tests(fit, data, cands)}
+    plain = C.criticise(data, (), {k: v for k, v in samples.items() if k != "tau"})
+    want = {r["effect"]: r["lm"] for r in C.score_tests(plain, by_hand, cands)}
+    assert got == pytest.approx(want, rel=1e-12)
+    assert got != pytest.approx({r["effect"]: r["lm"] for r in C.score_tests(plain, data, cands)}, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_an_unstated_noise_on_one_channel_is_learned_as_that_channels_discrepancy():
+    """Off-model tests (synthetic nuisance "off") whose video vy carries an extra error of sd 0.4 m/s that no
+    sigma states (stated 0.2): the fitted discrepancy of vy covers 0.4, the other channels' stay small, and
+    the LOO-PIT flags of vy are near the nominal rate. Out of model: the check's nuisance priors are not the
+    generator's."""
+    from bayes_sideswipe import synthetic
+
+    records, truth = synthetic.generate(16, seed=11, nuisance="off", level="full")
+    rng = np.random.default_rng(4)
+    records = records.assign(vy_post=records.vy_post + rng.normal(0.0, 0.4, len(records)))
+    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy=True)
+    data, meta = C.prepare(records, settings)
+    fit = C.fit(data, (), settings)
+    assert not C.diagnostics_problems(fit), C.diagnostics_problems(fit)
+    taus = C.discrepancy_summary(fit, data)
+    lo, hi = taus["video_vy"]["eti90"]
+    assert lo <= 0.4 <= hi and lo > 0.2, taus["video_vy"]
+    others = [t["median"] / t["prior_scale"] for c, t in taus.items() if c != "video_vy"]
+    assert max(others) < taus["video_vy"]["median"] / taus["video_vy"]["prior_scale"] / 2, taus
+    assert C.verdict(fit, meta)["by_channel"]["video_vy"] <= 2
