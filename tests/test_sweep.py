@@ -32,3 +32,17 @@ def test_one_parameter_region_is_the_interval_about_the_mean():
     half = np.quantile(np.abs(draws - draws.mean()), 0.9)
     assert sweep.region_covers(samples, "tire_impulse", {"tau": draws.mean() + 0.98 * half})
     assert not sweep.region_covers(samples, "tire_impulse", {"tau": draws.mean() - 1.02 * half})
+
+
+def test_a_jobs_check_options_reach_its_settings():
+    """Every check option of a sweep job (``--population``, ``--e-prior``, ``--channels``, ``--discrepancy``) is
+    the check's setting, and the row says which were used."""
+    from bayes_sideswipe import effects
+
+    by = {c.name: c for c in effects.load_effects(list(sweep.BUILT_IN))}
+    (job,) = sweep.jobs(["none"], [1.0], 1, n_tests=4, population="fixed", e_prior="weak", channels="student",
+                        discrepancy=True)
+    _, _, settings, _ = sweep.job_database(job, by)
+    assert (settings.population, settings.e_prior, settings.channels, settings.discrepancy) == \
+        ("fixed", "weak", "student", True)
+    assert "discrepancy" in sweep.COLUMNS and sweep.COLUMNS.index("discrepancy") < sweep.COLUMNS.index("flagged")
