@@ -11,15 +11,15 @@ import pytest
 from bayes_sideswipe import database
 
 
-# Test modules by measured worker seconds, longest first (run of 2026-12-23 with the compile log;
+# Test modules by measured worker seconds, longest first (run of 2026-12-24 with the compile log;
 # `python bench/suite_time.py LOG` prints the module table to refresh this from). Modules not listed follow,
-# in collection order. (test_check_pairs, 166 s, was not listed and ran last, after the other worker had
-# finished: the suite's tail.)
-LONGEST_FIRST = ("test_batch", "test_priors_update", "test_check", "test_check_null", "test_trajectory",
-                 "test_check_cli", "test_hierarchical", "test_priors_safety", "test_check_pairs", "test_reconstruct",
-                 "test_validate", "test_report", "test_check_records", "test_cli", "test_analysis",
-                 "test_check_sampler", "test_video", "test_doe", "test_distributions", "test_pim",
-                 "test_check_channels", "test_check_population")
+# in collection order (a module left off runs last, after the other worker may have finished: the suite's
+# tail). test_check_discrepancy (session 23) sits at its estimated 100 s.
+LONGEST_FIRST = ("test_batch", "test_check_null", "test_priors_update", "test_check", "test_check_pairs",
+                 "test_trajectory", "test_check_cli", "test_reconstruct", "test_hierarchical", "test_priors_safety",
+                 "test_check_discrepancy", "test_validate", "test_report", "test_cli", "test_check_records",
+                 "test_analysis", "test_check_sampler", "test_check_channels", "test_video", "test_pim", "test_doe",
+                 "test_check_population", "test_distributions")
 
 
 def pytest_configure(config):
