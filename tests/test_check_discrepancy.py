@@ -7,6 +7,7 @@ from scipy import stats
 
 from bayes_sideswipe import check as C
 from bayes_sideswipe import instruments as I
+from bayes_sideswipe.errors import InputError
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def _prior_draws(data, n_draws=60):
 
 
 def test_prior_scale_is_each_measured_channels_median_sigma(records):
-    data, _ = C.prepare(records, C.Settings(discrepancy=True))
+    data, _ = C.prepare(records, C.Settings(discrepancy="channel"))
     off, _ = C.prepare(records, C.Settings())
     assert "tau_scale" not in off  # the default model has no tau site, its data and compiled fits unchanged
     sigma, mask = data["sigma"], data["mask"] > 0
@@ -43,15 +44,18 @@ def test_prior_scale_is_each_measured_channels_median_sigma(records):
     np.testing.assert_array_equal(wide[:, ~on], sigma[:, ~on])
 
 
-def test_criticism_uses_each_draws_widened_sigma_as_the_model_does(records):
-    """criticise's per-test log likelihood is the Normal with sd sqrt(sigma^2 + tau^2) of each draw's tau, which
-    is the model's likelihood (``_loglik_fn`` on :func:`check.with_tau`'s data)."""
-    data, _ = C.prepare(records, C.Settings(discrepancy=True))
+@pytest.mark.parametrize("by", ["channel", "group"])
+def test_criticism_uses_each_draws_widened_sigma_as_the_model_does(records, by):
+    """criticise's per-test log likelihood is the Normal with sd sqrt(sigma^2 + tau^2) of each draw's tau (the
+    row's group's with ``"group"``), which is the model's likelihood (``_loglik_fn`` on :func:`check.with_tau`'s
+    data)."""
+    data, _ = C.prepare(records, C.Settings(discrepancy=by))
     samples = _prior_draws(data)
-    assert samples["tau"].shape == (2, 30, len(I.CHANNELS))
+    assert samples["tau"].shape == (2, 30) + ((2,) if by == "group" else ()) + (len(I.CHANNELS),)
     fit = C.criticise(data, (), samples)
     flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
     m = data["mask"] > 0
+    group = np.where(data["sideswipe"], 0, 1)
     loglik = C._loglik_fn(())
     for s in (0, 17, 59):
         mu_ns = 1.0 - (1.0 - C.MU_NS_LOW) * flat["mu_ns_u"][s]
@@ -60,17 +64,39 @@ def test_criticism_uses_each_draws_widened_sigma_as_the_model_does(records):
         wide = C.with_tau(data, flat["tau"][s])
         total = loglik(wide, flat["e"][s], flat["mu_frac"][s], mu_ns, phi, flat["k"][s], d, {})
         assert fit.loglik[s].sum() == pytest.approx(float(total), rel=1e-10)
-        sd = np.sqrt(data["sigma"] ** 2 + (data["tau_on"] * flat["tau"][s]) ** 2)
+        tau = data["tau_on"] * flat["tau"][s]
+        extra = tau[group] if by == "group" else tau[None, :]  # (n, C): each row's own
+        sd = np.sqrt(data["sigma"] ** 2 + extra**2)
         by_hand = stats.norm(fit.pred[s][m], sd[m]).logpdf(data["obs"][m]).sum()
         assert fit.loglik[s].sum() == pytest.approx(by_hand, rel=1e-10)
-    # tau is diagnosed (R-hat, ESS) where a channel is measured
+    # tau is diagnosed (R-hat, ESS) where it acts
     assert "tau" in fit.diagnostics["max_r_hat"] and "tau" in fit.diagnostics["min_ess"]
+
+
+def test_a_group_discrepancy_has_each_groups_scale_and_needs_every_group(records):
+    data, _ = C.prepare(records, C.Settings(discrepancy="group"))
+    sigma, mask = data["sigma"], data["mask"] > 0
+    assert data["tau_scale"].shape == data["tau_on"].shape == (2, len(I.CHANNELS))
+    for g, rows in enumerate((data["sideswipe"], ~data["sideswipe"])):
+        assert rows.any()
+        for j in range(len(I.CHANNELS)):
+            sel = rows & mask[:, j]
+            assert data["tau_on"][g, j] == float(sel.any())
+            if sel.any():
+                assert data["tau_scale"][g, j] == np.median(sigma[sel, j])
+    open_records = records.assign(group=[None] + list(records.group[1:]))
+    with pytest.raises(InputError, match=r"column 'group' is missing for test\(s\) \['SYN005-001'\].*discrepancy "
+                                         r"'group'"):
+        C.prepare(open_records, C.Settings(discrepancy="group"))
+    C.prepare(open_records, C.Settings(discrepancy="channel"))  # one per channel needs no group
+    with pytest.raises(InputError, match=r"discrepancy: expected one of \('', 'channel', 'group'\), got 'test'"):
+        C.prepare(records, C.Settings(discrepancy="test"))
 
 
 def test_score_tests_take_the_fits_median_discrepancy(records):
     from bayes_sideswipe import effects as E
 
-    data, _ = C.prepare(records, C.Settings(discrepancy=True))
+    data, _ = C.prepare(records, C.Settings(discrepancy="channel"))
     samples = _prior_draws(data)
     fit = C.criticise(data, (), samples)
     median = np.median(samples["tau"].reshape(-1, len(I.CHANNELS)), 0)
@@ -94,7 +120,7 @@ def test_an_unstated_noise_on_one_channel_is_learned_as_that_channels_discrepanc
     records, truth = synthetic.generate(16, seed=11, nuisance="off", level="full")
     rng = np.random.default_rng(4)
     records = records.assign(vy_post=records.vy_post + rng.normal(0.0, 0.4, len(records)))
-    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy=True)
+    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy="channel")
     data, meta = C.prepare(records, settings)
     fit = C.fit(data, (), settings)
     assert not C.diagnostics_problems(fit), C.diagnostics_problems(fit)

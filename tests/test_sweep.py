@@ -41,8 +41,8 @@ def test_a_jobs_check_options_reach_its_settings():
 
     by = {c.name: c for c in effects.load_effects(list(sweep.BUILT_IN))}
     (job,) = sweep.jobs(["none"], [1.0], 1, n_tests=4, population="fixed", e_prior="weak", channels="student",
-                        discrepancy=True)
+                        discrepancy="group")
     _, _, settings, _ = sweep.job_database(job, by)
     assert (settings.population, settings.e_prior, settings.channels, settings.discrepancy) == \
-        ("fixed", "weak", "student", True)
+        ("fixed", "weak", "student", "group")
     assert "discrepancy" in sweep.COLUMNS and sweep.COLUMNS.index("discrepancy") < sweep.COLUMNS.index("flagged")

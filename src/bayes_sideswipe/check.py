@@ -70,12 +70,14 @@ class Settings:
     # prior's Beta) or "learned" (a Beta population learned from them, :func:`_learned_e`); see prepare
     channels: str = "normal"  # each measured value about its prediction: "normal" (sd sigma) or "student"
     # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale)
-    discrepancy: bool = False  # a learned extra sd per channel, added to each sigma in quadrature (model, with_tau)
+    discrepancy: str = ""  # a learned extra sd added to each sigma in quadrature (model, with_tau): "" none,
+    # "channel" one per channel shared by the tests, "group" one per channel and group (DISCREPANCIES)
 
 
 POPULATIONS = ("fixed", "learned", "bernstein")
 E_PRIORS = ("weak", "group", "learned", "bernstein")
 CHANNELS = ("normal", "student")
+DISCREPANCIES = ("", "channel", "group")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
 
@@ -145,8 +147,17 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         model_data["mu_basis_centre"] = bernstein_centre(*model_data["mu_ab"][0])
     if settings.channels == "student":  # its presence switches every channel density (model, criticise, score tests)
         model_data["channel_df"] = np.asarray(CHANNEL_DF)
+    if settings.discrepancy not in DISCREPANCIES:
+        raise InputError(f"discrepancy: expected one of {DISCREPANCIES}, got {settings.discrepancy!r}")
+    if settings.discrepancy == "group" and open_group.any():  # the likelihood would depend on the unknown group
+        raise InputError(f"{source}: column 'group' is missing for test(s) "
+                         f"{[t for t, o in zip(arrays['test_id'], open_group) if o]}, and discrepancy 'group' takes "
+                         "each test's discrepancy from its group: give their group, or use discrepancy 'channel'")
     if settings.discrepancy:  # its presence adds the tau site (model) and widens sigma wherever it is used
-        model_data["tau_scale"], model_data["tau_on"] = discrepancy_scale(arrays["sigma"], arrays["mask"])
+        rows = gidx if settings.discrepancy == "group" else None
+        model_data["tau_scale"], model_data["tau_on"] = discrepancy_scale(arrays["sigma"], arrays["mask"], rows)
+        if rows is not None:
+            model_data["tau_rows"] = rows
     meta = {"arrays": arrays, "priors": f"{priors['name']} (v{priors['prior_version']})", "source": source}
     return model_data, meta
 
@@ -260,7 +271,7 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     from .distributions import Beta
 
     flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
-    if "tau_scale" in data:  # Settings.discrepancy: one extra sd per channel, shared by the tests
+    if "tau_scale" in data:  # Settings.discrepancy: an extra sd per channel (and group), shared by the tests
         data = with_tau(data, numpyro.sample("tau", dist.HalfNormal(data["tau_scale"])))
     n = data["obs"].shape[0]
     loc, sd, lo, hi = K_PRIOR
@@ -348,27 +359,33 @@ def _open_group_terms(logit_p, lp_s, lp_ns):
     return jnp.where(finite, jnp.logaddexp(a, b), a), jnp.where(finite, a - b, jnp.inf)
 
 
-def discrepancy_scale(sigma, mask):
-    """Prior scales of the channels' discrepancies tau (HalfNormal) and which channels carry one.
+def discrepancy_scale(sigma, mask, rows=None):
+    """Prior scales of the discrepancies tau (HalfNormal) and which of them act: (C,) per channel, or with
+    ``rows`` (each row's group index, 0 sideswipe, 1 non-sideswipe) (2, C) per group and channel.
 
-    A channel's scale is the median stated sigma of its measured values: the prior median of tau is
-    then 0.67 of a typical instrument sd, room for a misfit of the instruments' size that no effect
-    explains (issue 11: nuisance a little off the model). A channel measured by no test has no tau
-    (``on`` 0; its scale 1 keeps the prior proper): the instruments that identifiability adds are
-    judged at their stated sigma.
+    A scale is the median stated sigma of the values it acts on: the prior median of tau is then 0.67 of
+    a typical instrument sd, room for a misfit of the instruments' size that no effect explains (issue
+    11: nuisance a little off the model). A channel (group) measured by no test has no tau (``on`` 0;
+    its scale 1 keeps the prior proper): the instruments identifiability adds are judged at their stated
+    sigma.
     """
-    on = (np.asarray(mask) > 0).any(0)
-    scale = np.asarray([np.median(np.asarray(sigma)[np.asarray(mask)[:, c] > 0, c]) if on[c] else 1.0
-                        for c in range(len(on))])
-    return scale, on.astype(float)
+    sigma, measured = np.asarray(sigma), np.asarray(mask) > 0
+    groups = [np.ones(len(sigma), bool)] if rows is None else [np.asarray(rows) == g for g in (0, 1)]
+    on = np.asarray([(measured & g[:, None]).any(0) for g in groups])
+    scale = np.asarray([[np.median(sigma[measured[:, c] & g, c]) if on[k, c] else 1.0 for c in range(sigma.shape[1])]
+                        for k, g in enumerate(groups)])
+    return (scale[0], on[0].astype(float)) if rows is None else (scale, on.astype(float))
 
 
 def with_tau(data, tau):
-    """``data`` with each sigma widened by its channel's discrepancy in quadrature, ``sqrt(sigma^2 + tau^2)``.
+    """``data`` with each sigma widened by its discrepancy in quadrature, ``sqrt(sigma^2 + tau^2)``.
 
-    ``tau``: (C,) gives sigma's shape (n, C); (S, C), one per draw, gives (S, n, C). numpy or jax.
+    ``tau``: one per channel (C,), or per group and channel (2, C) when ``data`` has ``tau_rows``; with a
+    leading draw axis (S, ...) sigma becomes (S, n, C). numpy or jax.
     """
-    return dict(data, sigma=(data["sigma"] ** 2 + (data["tau_on"] * tau)[..., None, :] ** 2) ** 0.5)
+    t = data["tau_on"] * tau
+    t = t[..., data["tau_rows"], :] if "tau_rows" in data else t[..., None, :]
+    return dict(data, sigma=(data["sigma"] ** 2 + t**2) ** 0.5)
 
 
 def at_tau(data, samples):
@@ -379,14 +396,28 @@ def at_tau(data, samples):
     return with_tau(data, np.median(tau.reshape((-1,) + tau.shape[2:]), 0))
 
 
+GROUP_NAMES = ("sideswipe", "non_sideswipe")  # the rows of a per-group discrepancy (discrepancy_scale)
+
+
 def discrepancy_summary(fit_, data):
-    """Each measured channel's discrepancy tau (median, 90 % interval, prior scale; SI), or None without one."""
+    """Each measured channel's discrepancy tau (median, 90 % interval, prior scale; SI), or None without one;
+    per group, keys ``"<group> <channel>"``."""
     if "tau" not in fit_.samples:
         return None
-    tau = np.asarray(fit_.samples["tau"]).reshape(-1, np.shape(fit_.samples["tau"])[-1])
-    return {c: {"median": float(np.median(tau[:, j])), "eti90": [float(q) for q in np.quantile(tau[:, j], [0.05, 0.95])],
-                "prior_scale": float(data["tau_scale"][j])}
-            for j, c in enumerate(I.CHANNELS) if data["tau_on"][j] > 0}
+    tau = np.asarray(fit_.samples["tau"])
+    tau = tau.reshape((-1,) + tau.shape[2:])
+    scale, on = np.asarray(data["tau_scale"]), np.asarray(data["tau_on"])
+    if "tau_rows" not in data:
+        tau, scale, on = tau[:, None], scale[None], on[None]
+    out = {}
+    for g in range(on.shape[0]):
+        for j, c in enumerate(I.CHANNELS):
+            if on[g, j] > 0:
+                t = tau[:, g, j]
+                out[c if "tau_rows" not in data else f"{GROUP_NAMES[g]} {c}"] = {
+                    "median": float(np.median(t)), "eti90": [float(q) for q in np.quantile(t, [0.05, 0.95])],
+                    "prior_scale": float(scale[g, j])}
+    return out
 
 
 def channel_scale(data):

@@ -65,8 +65,8 @@ def to_json(report):
 
 
 def _tau_text(taus):
-    """One line of the discrepancy's extra sd per channel (check.discrepancy_summary), SI units."""
-    return ("extra sd per channel, median [90 %] (prior scale): "
+    """One line of the discrepancy's extra sd per channel or group and channel (check.discrepancy_summary), SI."""
+    return ("extra sd, median [90 %] (prior scale): "
             + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] ({t['prior_scale']:.3g})"
                         for c, t in taus.items()))
 
@@ -321,9 +321,10 @@ def add_cli_arguments(p):
     p.add_argument("--channels", choices=("normal", "student"), default="normal",
                    help="each measured value about its prediction: Normal with its sigma (default) or Student-t "
                         "(5 df) with that sd, heavier-tailed so one outlying test weighs less")
-    p.add_argument("--discrepancy", action="store_true",
-                   help="learn a model discrepancy: an extra sd per channel, shared by the tests, added to each "
-                        "sigma in quadrature (HalfNormal prior, scale the channel's median sigma)")
+    p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group"),
+                   help="learn a model discrepancy: an extra sd added to each sigma in quadrature, one per channel "
+                        "shared by the tests (bare flag or 'channel') or one per channel and group ('group'); "
+                        "HalfNormal prior, scale the median sigma of what it acts on")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)

@@ -60,7 +60,7 @@ class Job:
     population: str = "learned"  # check.Settings.population
     e_prior: str = "bernstein"  # check.Settings.e_prior
     channels: str = "normal"  # check.Settings.channels
-    discrepancy: bool = False  # check.Settings.discrepancy
+    discrepancy: str = ""  # check.Settings.discrepancy
 
 
 def jobs(effects, sizes, seeds, *, first_seed=0, user=None, **options):
@@ -210,8 +210,9 @@ def add_cli_arguments(p):
                         "the group prior's Beta or a learned Beta population")
     p.add_argument("--channels", choices=("normal", "student"), default="normal",
                    help="check's channel law: Normal (default) or Student-t with 5 df (check.Settings.channels)")
-    p.add_argument("--discrepancy", action="store_true",
-                   help="check learns an extra sd per channel (check.Settings.discrepancy)")
+    p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group"),
+                   help="check learns an extra sd per channel (bare flag or 'channel') or per channel and group "
+                        "(check.Settings.discrepancy)")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
