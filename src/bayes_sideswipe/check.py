@@ -262,7 +262,9 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     mixture of the two groups' laws as its density (:func:`_open_group_terms`), and ``group_log_odds``
     (its group's log-odds given that mu/mu0) is kept to draw its group. ``learn_e``: e's
     population is learned too: ``"learned"`` a Beta (:func:`_learned_e`), ``"bernstein"`` a Bernstein
-    mixture (:func:`_bernstein_e`); the ``e_prior`` of the same name.
+    mixture (:func:`_bernstein_e`); the ``e_prior`` of the same name. With ``data["tau_scale"]``
+    (``Settings.discrepancy``) a site ``tau`` (HalfNormal, per channel or per group and channel) widens
+    every sigma in quadrature (:func:`with_tau`).
     """
     import jax.numpy as jnp
     import numpyro

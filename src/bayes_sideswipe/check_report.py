@@ -347,8 +347,7 @@ def run_cli(args):
         records, source = load_barrier_tests(), "shipped IIHS barrier tests (Appendix 2, Part 1)"
     given = {k: getattr(args, k) for k in ("chains", "warmup", "draws", "max_effects") if getattr(args, k) is not None}
     settings = Settings(seed=args.seed, phi_prior_sd=math.radians(args.phi_prior_sd), population=args.population,
-                        e_prior=args.e_prior, channels=args.channels,
-                        discrepancy=args.discrepancy, **given)
+                        e_prior=args.e_prior, channels=args.channels, discrepancy=args.discrepancy, **given)
     report = run_check(records, candidates, settings, source=source, progress=not args.no_progress,
                        log=lambda m: print(m, file=sys.stderr))
     print(format_check(report))

@@ -32,9 +32,8 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
             "none": {}}
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
 COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "discrepancy",
-           "flagged",
-           "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok", "reason",
-           "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "seconds")
+           "flagged", "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok",
+           "reason", "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line;
 # "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth.
