@@ -1,5 +1,5 @@
-"""check's model discrepancy (``Settings.discrepancy``; issue 11): an extra sd per channel, learned, added to
-each sigma in quadrature in the model, the criticism and the score tests."""
+"""check's model discrepancy (``Settings.discrepancy``; issue 11): an extra sd per channel (or per channel and
+group), learned, added to each sigma in quadrature in the model, the criticism and the score tests."""
 
 import numpy as np
 import pytest
