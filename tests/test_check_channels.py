@@ -9,6 +9,7 @@ from scipy import integrate, stats
 
 from bayes_sideswipe import check as C
 from bayes_sideswipe.errors import InputError
+from check_databases import prior_draws
 
 
 def _t(nu, loc, sd):  # scipy's Student-t with sd (not scale) sd
@@ -34,16 +35,6 @@ def test_student_score_is_the_t_location_score_with_unit_variance():
     assert c_big == pytest.approx(1.0, abs=1e-6)
 
 
-def _prior_draws(data, n_draws=60):
-    """Site values of the model (learned populations) under its prior, as (2 chains, draws) samples."""
-    import jax
-    from numpyro.infer import Predictive
-
-    sites = C.TEST_SITES
-    draws = Predictive(C.model, num_samples=n_draws, return_sites=sites)(jax.random.PRNGKey(0), data, (), "learned")
-    return {k: np.asarray(draws[k]).reshape((2, n_draws // 2, -1)) for k in sites}
-
-
 @pytest.fixture(scope="module")
 def records():
     from bayes_sideswipe import synthetic
@@ -57,7 +48,7 @@ def test_criticism_and_model_use_the_same_channel_density(records):
     for channels in C.CHANNELS:
         data, _ = C.prepare(records, C.Settings(channels=channels))
         assert ("channel_df" in data) == (channels == "student")
-        samples = _prior_draws(data)
+        samples = prior_draws(data, C.TEST_SITES)
         fit = C.criticise(data, (), samples)
         flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
         loglik = C._loglik_fn(())
@@ -105,7 +96,7 @@ def test_a_failed_gate_names_the_test_where_a_per_test_site_mixes_worst(records)
     """A check fit's diagnostics say which test's site failed (session 22: the IIHS open-group fit's R-hat of
     mu_frac 1.023 named no test). Draws whose two chains disagree on one test's mu/mu0 only."""
     data, meta = C.prepare(records, C.Settings())
-    samples = {k: v.copy() for k, v in _prior_draws(data, n_draws=400).items()}
+    samples = {k: v.copy() for k, v in prior_draws(data, C.TEST_SITES, n_draws=400).items()}
     ids = meta["arrays"]["test_id"]
     samples["mu_frac"][1, :, 3] = np.clip(samples["mu_frac"][1, :, 3] + 0.3, 0.0, 1.0)  # chain 2 elsewhere
     samples["k"][1, :100, 6] = samples["k"][1, 0, 6]  # chain 2 stuck for a quarter of its draws: low ESS

@@ -8,6 +8,9 @@ from scipy import stats
 from bayes_sideswipe import check as C
 from bayes_sideswipe import instruments as I
 from bayes_sideswipe.errors import InputError
+from check_databases import prior_draws
+
+SITES = C.TEST_SITES + ("tau",)  # the model's sites that prior_draws stands in for
 
 
 @pytest.fixture(scope="module")
@@ -15,16 +18,6 @@ def records():
     from bayes_sideswipe import synthetic
 
     return synthetic.generate(10, seed=5, nuisance="off", level="mixed")[0]
-
-
-def _prior_draws(data, n_draws=60):
-    """The model's sites under its prior (learned populations), as (2 chains, draws) samples."""
-    import jax
-    from numpyro.infer import Predictive
-
-    sites = C.TEST_SITES + ("tau",)
-    draws = Predictive(C.model, num_samples=n_draws, return_sites=sites)(jax.random.PRNGKey(0), data, (), "learned")
-    return {k: np.asarray(draws[k]).reshape((2, n_draws // 2) + np.shape(draws[k])[1:]) for k in sites}
 
 
 def test_prior_scale_is_each_measured_channels_median_sigma(records):
@@ -50,7 +43,7 @@ def test_criticism_uses_each_draws_widened_sigma_as_the_model_does(records, by):
     row's group's with ``"group"``), which is the model's likelihood (``_loglik_fn`` on :func:`check.with_tau`'s
     data)."""
     data, _ = C.prepare(records, C.Settings(discrepancy=by))
-    samples = _prior_draws(data)
+    samples = prior_draws(data, SITES)
     assert samples["tau"].shape == (2, 30) + ((2,) if by == "group" else ()) + (len(I.CHANNELS),)
     fit = C.criticise(data, (), samples)
     flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
@@ -97,7 +90,7 @@ def test_score_tests_take_the_fits_median_discrepancy(records):
     from bayes_sideswipe import effects as E
 
     data, _ = C.prepare(records, C.Settings(discrepancy="channel"))
-    samples = _prior_draws(data)
+    samples = prior_draws(data, SITES)
     fit = C.criticise(data, (), samples)
     median = np.median(samples["tau"].reshape(-1, len(I.CHANNELS)), 0)
     cands = E.load_effects(["contact_moment", "tire_impulse"])

@@ -98,10 +98,10 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     # non-sideswipe; the report gives each such test's P(sideswipe). Not silently "sideswipe".
     open_group = np.asarray([not g for g in arrays["group"]])
     arrays["group"] = [g or OPEN_GROUP for g in arrays["group"]]
+    missing = f"{source}: column 'group' is missing for test(s) {[t for t, o in zip(arrays['test_id'], open_group) if o]}"
     if open_group.any() and settings.e_prior == "group":
-        raise InputError(f"{source}: column 'group' is missing for test(s) "
-                         f"{[t for t, o in zip(arrays['test_id'], open_group) if o]}, and e_prior 'group' takes e's "
-                         "prior from the group: give their group, or use e_prior 'bernstein' (the default)")
+        raise InputError(f"{missing}, and e_prior 'group' takes e's prior from the group: give their group, or use "
+                         "e_prior 'bernstein' (the default)")
     unknown = sorted(set(arrays["group"]) - set(ab) - {OPEN_GROUP})
     if unknown:
         raise InputError(f"{source}: column 'group': unknown group(s) {unknown}; expected sideswipe or non_sideswipe")
@@ -150,9 +150,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     if settings.discrepancy not in DISCREPANCIES:
         raise InputError(f"discrepancy: expected one of {DISCREPANCIES}, got {settings.discrepancy!r}")
     if settings.discrepancy == "group" and open_group.any():  # the likelihood would depend on the unknown group
-        raise InputError(f"{source}: column 'group' is missing for test(s) "
-                         f"{[t for t, o in zip(arrays['test_id'], open_group) if o]}, and discrepancy 'group' takes "
-                         "each test's discrepancy from its group: give their group, or use discrepancy 'channel'")
+        raise InputError(f"{missing}, and discrepancy 'group' takes each test's discrepancy from its group: give "
+                         "their group, or use discrepancy 'channel'")
     if settings.discrepancy:  # its presence adds the tau site (model) and widens sigma wherever it is used
         rows = gidx if settings.discrepancy == "group" else None
         model_data["tau_scale"], model_data["tau_on"] = discrepancy_scale(arrays["sigma"], arrays["mask"], rows)
