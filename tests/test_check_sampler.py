@@ -42,3 +42,60 @@ def test_the_pilot_mass_tends_to_the_draws_covariance_and_keeps_the_blocks():
     np.testing.assert_allclose(mass[("w",)], 9.0 * np.ones(3), rtol=0.05)
     few = C._pilot_mass({k: v[:, :50] for k, v in z.items()}, laplace)  # 100 kept draws: half way to the Laplace mass
     np.testing.assert_allclose(few[("w",)], 0.5 * (np.asarray(z["w"][:, 25:50]).reshape(-1, 3).var(0, ddof=1) + 1.0))
+
+
+def test_one_compiled_loop_gives_numpyros_draws_for_every_chain_and_phase():
+    """inference.run_sequential_loop (check's chains since issue 12): a pilot warm-up and a run, chain by chain, are
+    numpyro's own loop's (MCMC.warmup with collect_warmup, then MCMC.run) bit for bit, thinning and extra fields
+    included, and all of them run one jitted loop, traced once. A small model with data, a plate, a constrained
+    site and a deterministic one: the loop is the model's business only through numpyro's kernel."""
+    import jax
+    import numpyro
+    import numpyro.distributions as dist
+    from numpyro.infer import MCMC, NUTS
+
+    def toy(data):
+        with numpyro.plate("tests", 4):
+            x = numpyro.sample("x", dist.Normal(0.0, 1.0))
+        s = numpyro.sample("s", dist.HalfNormal(1.0))
+        numpyro.deterministic("total", x.sum())
+        numpyro.sample("obs", dist.Normal(x, s), obs=data["y"])
+
+    data = {"y": jnp.array([0.3, -1.2, 0.8, 2.0])}
+    mcmc = MCMC(NUTS(toy, dense_mass=[("x", "s")]), num_warmup=20, num_samples=30, thinning=3, num_chains=2,
+                chain_method="sequential", progress_bar=False, jit_model_args=True)
+    key, pilot_key = jax.random.split(jax.random.PRNGKey(0))
+
+    def draws():
+        fields = {k: np.asarray(v) for k, v in mcmc.get_extra_fields(group_by_chain=True).items()}
+        return {**{k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}, **fields}
+
+    ours, numpyros = [], []
+    for run in (ours, numpyros):
+        for warmup in (True, False):
+            mcmc.post_warmup_state = None
+            if run is ours:
+                inference.run_sequential_loop(mcmc, pilot_key if warmup else key, data, warmup=warmup,
+                                              extra_fields=("num_steps",), show_progress=False)
+            elif warmup:
+                mcmc.warmup(pilot_key, data, collect_warmup=True, extra_fields=("num_steps",))
+            else:
+                mcmc.run(key, data, extra_fields=("num_steps",))
+            run.append((draws(), jax.tree.map(np.asarray, mcmc.last_state)))
+    (pilot, _), (main, _) = ours
+    assert pilot["x"].shape == (2, 20 // 3, 4) and main["total"].shape == (2, 10)
+    assert set(pilot) == {"x", "s", "total", "diverging", "num_steps"}
+    for (a, a_last), (b, b_last) in zip(ours, numpyros):
+        assert set(a) == set(b)
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        jax.tree.map(np.testing.assert_array_equal, a_last, b_last)
+    assert len(mcmc.sequential_loops) == 1  # one loop (these fields) for both phases and both chains
+    ((loop, _),) = mcmc.sequential_loops.values()
+    assert loop._cache_size() == 1  # traced once: trip count, start and thinning are arguments
+
+
+def test_checks_sampler_has_no_bar_loop():
+    """check's chains run without numpyro's bar in every environment (numpyro drops it where CI or
+    PYTEST_XDIST_WORKER is set, so with it the CLI's and the tests' code paths differed)."""
+    assert not C._sampler((), C.Settings(chains=1, warmup=10, draws=10), 3).progress_bar

@@ -687,9 +687,12 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not pilot)
         thin = CONFIRM_THINNING if pilot else 1
-        _SAMPLERS[key] = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws * thin, thinning=thin,
-                              num_chains=settings.chains, chain_method="sequential", progress_bar=True,
-                              jit_model_args=True)
+        # No numpyro bar: run_nuts runs the chains with inference.run_sequential_loop (one compiled loop for
+        # every chain and the pilot), which prints a line before and after instead.
+        mcmc = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws * thin, thinning=thin,
+                    num_chains=settings.chains, chain_method="sequential", progress_bar=False, jit_model_args=True)
+        mcmc.compiled = False
+        _SAMPLERS[key] = mcmc
     return _SAMPLERS[key]
 
 
@@ -782,7 +785,7 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
     """
     import jax
 
-    from .inference import laplace_start_items, one_blas_thread, run_mcmc
+    from .inference import laplace_start_items, one_blas_thread, run_sequential_loop
 
     with one_blas_thread():  # the whole run: numpyro's start factorises the dense mass with LAPACK
         init, mass = laplace_start_items(mcmc, data, settings.seed, data["obs"].shape[0], _dense_blocks(effects),
@@ -791,12 +794,11 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
         mcmc.sampler._inverse_mass_matrix = mass
         key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
         if _uses_pilot(effects):  # the sampler was built without mass adaptation (_sampler)
-            run_mcmc(mcmc, pilot_key, data, show_progress=progress, phase="warmup", init_params=init,
-                     collect_warmup=True)
+            run_sequential_loop(mcmc, pilot_key, data, init, warmup=True, show_progress=progress)
             mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
             init = mcmc.post_warmup_state.z
             mcmc.post_warmup_state = None  # warm up again: the step size for the new mass
-        run_mcmc(mcmc, key, data, init_params=init, show_progress=progress, extra_fields=extra_fields)
+        run_sequential_loop(mcmc, key, data, init, extra_fields=extra_fields, show_progress=progress)
 
 
 def _unconstrained(mcmc, data):

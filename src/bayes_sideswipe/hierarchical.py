@@ -522,7 +522,7 @@ def fit(df=None, settings=Settings(), *, added=None, progress=False):
     from numpyro.infer import MCMC, NUTS
 
     from .database import load_barrier_tests
-    from .inference import enable_compilation_cache, run_mcmc
+    from .inference import enable_compilation_cache, run_mcmc, run_sequential_loop
 
     numpyro.enable_x64()
     enable_compilation_cache()
@@ -538,12 +538,14 @@ def fit(df=None, settings=Settings(), *, added=None, progress=False):
                                     ns_mu=settings.ns_mu),
                   target_accept_prob=settings.target_accept,
                   dense_mass=settings.dense_mass)
-    # numpyro's progress-bar loop, its bar hidden by run_mcmc when not wanted. With sequential chains both of
-    # numpyro's loops draw the same numbers (numpyro drops the bar in pytest-xdist workers, and the v3 pin
-    # test passes there), so the display cannot change the draws.
+    # Sequential chains (the default) run one compiled loop for all chains (run_sequential_loop, issue 12), numpyro's
+    # loop without a bar bit for bit; that one draws what its progress-bar loop draws (the v3 pin test passed both
+    # ways). Other chain methods keep numpyro's bar, hidden by run_mcmc when not wanted.
+    sequential = settings.chain_method == "sequential"
     mcmc = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws, num_chains=settings.chains,
-                chain_method=settings.chain_method, progress_bar=True)
-    run_mcmc(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
+                chain_method=settings.chain_method, progress_bar=not sequential)
+    run = run_sequential_loop if sequential else run_mcmc
+    run(mcmc, jax.random.PRNGKey(settings.seed), data, show_progress=progress, extra_fields=("diverging",))
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     diverging = int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum())
     pop_sites = population_sites(settings)

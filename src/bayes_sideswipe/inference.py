@@ -729,11 +729,12 @@ def build_mcmc(case, components, *, progress=True):
 
 
 @contextlib.contextmanager
-def _progress_lines(mcmc, show_progress, lines):
+def _progress_lines(mcmc, show_progress, lines, what=None):
     """Around a run: "compiling ..." on a sampler's first run, and with ``lines`` a line before and one after.
 
     ``lines`` is for runs without numpyro's bar (build_mcmc's samplers); the
-    sampler is marked compiled afterwards.
+    sampler is marked compiled afterwards. ``what``: the first line's text
+    (default: chains, warm-up and draws).
     """
     import sys
     import time
@@ -746,7 +747,7 @@ def _progress_lines(mcmc, show_progress, lines):
             "the persistent cache shortens later runs) ...")
     lines = lines and show_progress
     if lines:
-        say(f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...")
+        say(what or f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...")
     t0 = time.perf_counter()
     yield
     if lines:
@@ -826,6 +827,96 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
         mcmc._states = {f: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), v)  # (chain, draw, ...) as MCMC.run
                         for f, v in zip(SAMPLE_FIELDS, states)}
         mcmc._states_flat, mcmc._last_state = None, last
+
+
+def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True):
+    """``mcmc.run(rng_key, data, init_params=...)`` for chains run one after another, with one compiled loop per sampler.
+
+    ``warmup=True``: ``mcmc.warmup(..., collect_warmup=True)`` instead (a
+    pilot run, as ``check``'s confirming fits take). numpyro's loop without a
+    bar takes its body as a fresh jit wrapper, a static argument, at every
+    call, so each chain traced, lowered and loaded the loop again (12 times in
+    a ``check`` of the IIHS tests), and its trip count is static, so a pilot
+    warm-up compiled a second loop beside the run's (issue 12). Here the trip
+    count, the first collected transition and the thinning are arguments of
+    one jitted loop kept on the sampler (its buffer as long as the longer of
+    the two collections), so every chain and both phases share one
+    compilation. Chain by chain as numpyro's sequential ``MCMC.run``: the same
+    keys, kernel init, transitions, collection and thinning, so the draws are
+    its loop's bit for bit (tests/test_check_sampler.py); results are stored
+    where ``MCMC.run`` stores them (see :func:`run_compiled_loop`).
+    """
+    from numpyro.util import is_prng_key
+
+    if mcmc.post_warmup_state is not None:
+        raise ValueError("run_sequential_loop warms up at every run: set post_warmup_state to None first")
+    kernel, thin = mcmc.sampler, mcmc.thinning
+    lower, upper = (0, mcmc.num_warmup) if warmup else (mcmc.num_warmup, mcmc.num_warmup + mcmc.num_samples)
+    size, start = (upper - lower) // thin, lower + (upper - lower) % thin  # as numpyro's fori_collect
+    fields = tuple(dict.fromkeys((mcmc._sample_field, *mcmc._default_fields, *extra_fields)))
+    mcmc._args, mcmc._kwargs = (data,), {}  # where numpyro keeps them (a sampler without jit_model_args closes over them)
+    loop = _sequential_loop(mcmc, fields, max(mcmc.num_warmup, mcmc.num_samples) // thin)
+    chains = mcmc.num_chains
+    keys = jax.random.split(rng_key, chains) if chains > 1 and is_prng_key(rng_key) else rng_key
+    runs = []
+    what = f"pilot warm-up: {chains} chains x {mcmc.num_warmup} ..." if warmup else None
+    with _progress_lines(mcmc, show_progress, lines=True, what=what):
+        for c in range(chains):
+            pick = (lambda x: x[c]) if chains > 1 else (lambda x: x)
+            state = kernel.init(pick(keys), mcmc.num_warmup, None if init_params is None else jax.tree.map(pick, init_params),
+                                model_args=(data,), model_kwargs={})
+            collected, last = loop(state, data, upper, start, thin)
+            runs.append((jax.tree.map(lambda x: x[:size], collected), last))
+    if chains > 1:  # as numpyro's _laxmap
+        states, last = jax.tree.map(lambda *xs: jnp.stack(xs), *runs)
+    else:
+        states, last = jax.tree.map(lambda x: x[jnp.newaxis], runs[0][0]), runs[0][1]
+    mcmc._states, mcmc._states_flat, mcmc._last_state = dict(zip(fields, states)), None, last
+    if warmup:
+        mcmc.post_warmup_state = last
+
+
+def _sequential_loop(mcmc, fields, buffer):
+    """:func:`run_sequential_loop`'s jitted loop for these collected ``fields`` (one per sampler, fields and, for a
+    sampler without ``jit_model_args``, data: numpyro's transition then closes over them).
+
+    numpyro's ``fori_collect`` body: a transition, then the state's fields
+    (the latent values constrained) written at ``(i - start) // thinning``
+    once that is 0 or more.
+    """
+    from numpyro.infer.mcmc import _collect_and_postprocess
+    from numpyro.util import cond, identity
+
+    loops = mcmc.__dict__.setdefault("sequential_loops", {})
+    data = None if mcmc._jit_model_args else mcmc._args[0]
+    key = (fields, id(data))
+    if key not in loops or loops[key][1] is not data:  # the data kept with the loop: an id is not reused meanwhile
+        sample_fn, postprocess_fn = mcmc._get_cached_fns()  # numpyro's (for this data unless jit_model_args)
+        transform = _collect_and_postprocess(postprocess_fn, fields, ())
+
+        def loop(state, data, upper, start, thinning):
+            # jit_model_args: numpyro's state carries the data as (data,), {}; else the transition has them
+            val = (state, (data,), {}) if mcmc._jit_model_args else (state,)
+
+            def empty(x):  # numpyro's fori_collect map_fn
+                nx = jnp.asarray(x)
+                return jnp.zeros((buffer, *nx.shape), dtype=nx.dtype) * nx[None, ...]
+
+            collection = jax.tree.map(empty, transform(val))
+
+            def body(i, carry):
+                val, collection = carry
+                val = sample_fn(val)
+                idx = (i - start) // thinning
+                collection = jax.tree.map(lambda a, v: cond(idx >= 0, a, lambda x: x.at[idx].set(v), a, identity),
+                                          collection, transform(val))
+                return val, collection
+
+            val, collection = jax.lax.fori_loop(0, upper, body, (val, collection))
+            return collection, val[0]
+
+        loops[key] = jax.jit(loop), data
+    return loops[key][0]
 
 
 def _loop_program(mcmc, step, state, data):
