@@ -859,7 +859,9 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
     chains = mcmc.num_chains
     keys = jax.random.split(rng_key, chains) if chains > 1 and is_prng_key(rng_key) else rng_key
     runs = []
-    what = f"pilot warm-up: {chains} chains x {mcmc.num_warmup} ..." if warmup else None
+    kept = f", one in {thin} kept" if thin > 1 else ""
+    what = (f"pilot warm-up: {chains} chains x {mcmc.num_warmup}{kept} ..." if warmup else
+            f"sampling {chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws{kept}) ...")
     with _progress_lines(mcmc, show_progress, lines=True, what=what):
         for c in range(chains):
             pick = (lambda x: x[c]) if chains > 1 else (lambda x: x)
