@@ -2,6 +2,7 @@
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from check_databases import MODERATE
 
 from bayes_sideswipe import check as C
@@ -44,11 +45,13 @@ def test_the_pilot_mass_tends_to_the_draws_covariance_and_keeps_the_blocks():
     np.testing.assert_allclose(few[("w",)], 0.5 * (np.asarray(z["w"][:, 25:50]).reshape(-1, 3).var(0, ddof=1) + 1.0))
 
 
-def test_one_compiled_loop_gives_numpyros_draws_for_every_chain_and_phase():
-    """inference.run_sequential_loop (check's chains since issue 12): a pilot warm-up and a run, chain by chain, are
-    numpyro's own loop's (MCMC.warmup with collect_warmup, then MCMC.run) bit for bit, thinning and extra fields
-    included, and all of them run one jitted loop, traced once. A small model with data, a plate, a constrained
-    site and a deterministic one: the loop is the model's business only through numpyro's kernel."""
+@pytest.mark.parametrize("jit_model_args", [True, False], ids=["data as arguments", "data closed over"])
+def test_one_compiled_loop_gives_numpyros_draws_for_every_chain_and_phase(jit_model_args):
+    """inference.run_sequential_loop (check's chains, and the hierarchical fit's whose sampler closes over its data,
+    since issue 12): a pilot warm-up and a run, chain by chain, are numpyro's own loop's (MCMC.warmup with
+    collect_warmup, then MCMC.run) bit for bit, thinning and extra fields included, and all of them run one jitted
+    loop, traced once. A small model with data, a plate, a constrained site and a deterministic one: the loop is
+    the model's business only through numpyro's kernel."""
     import jax
     import numpyro
     import numpyro.distributions as dist
@@ -63,7 +66,7 @@ def test_one_compiled_loop_gives_numpyros_draws_for_every_chain_and_phase():
 
     data = {"y": jnp.array([0.3, -1.2, 0.8, 2.0])}
     mcmc = MCMC(NUTS(toy, dense_mass=[("x", "s")]), num_warmup=20, num_samples=30, thinning=3, num_chains=2,
-                chain_method="sequential", progress_bar=False, jit_model_args=True)
+                chain_method="sequential", progress_bar=False, jit_model_args=jit_model_args)
     key, pilot_key = jax.random.split(jax.random.PRNGKey(0))
 
     def draws():
