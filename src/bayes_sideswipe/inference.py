@@ -734,7 +734,7 @@ def _progress_lines(mcmc, show_progress, lines, what=None):
 
     ``lines`` is for runs without numpyro's bar (build_mcmc's samplers); the
     sampler is marked compiled afterwards. ``what``: the first line's text
-    (default: chains, warm-up and draws).
+    (default: chains, warm-up and draws, and how many a thinned run keeps).
     """
     import sys
     import time
@@ -747,7 +747,8 @@ def _progress_lines(mcmc, show_progress, lines, what=None):
             "the persistent cache shortens later runs) ...")
     lines = lines and show_progress
     if lines:
-        say(what or f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws) ...")
+        kept = f", one in {mcmc.thinning} kept" if mcmc.thinning > 1 else ""
+        say(what or f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws{kept}) ...")
     t0 = time.perf_counter()
     yield
     if lines:
@@ -855,13 +856,12 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
     size, start = (upper - lower) // thin, lower + (upper - lower) % thin  # as numpyro's fori_collect
     fields = tuple(dict.fromkeys((mcmc._sample_field, *mcmc._default_fields, *extra_fields)))
     mcmc._args, mcmc._kwargs = (data,), {}  # where numpyro keeps them (a sampler without jit_model_args closes over them)
-    loop = _sequential_loop(mcmc, fields, max(mcmc.num_warmup, mcmc.num_samples) // thin)
+    loop = _sequential_loop(mcmc, fields, max(mcmc.num_warmup, mcmc.num_samples) // thin, data)
     chains = mcmc.num_chains
     keys = jax.random.split(rng_key, chains) if chains > 1 and is_prng_key(rng_key) else rng_key
     runs = []
     kept = f", one in {thin} kept" if thin > 1 else ""
-    what = (f"pilot warm-up: {chains} chains x {mcmc.num_warmup}{kept} ..." if warmup else
-            f"sampling {chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws{kept}) ...")
+    what = f"pilot warm-up: {chains} chains x {mcmc.num_warmup}{kept} ..." if warmup else None  # else the default line
     with _progress_lines(mcmc, show_progress, lines=True, what=what):
         for c in range(chains):
             pick = (lambda x: x[c]) if chains > 1 else (lambda x: x)
@@ -878,7 +878,7 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
         mcmc.post_warmup_state = last
 
 
-def _sequential_loop(mcmc, fields, buffer):
+def _sequential_loop(mcmc, fields, buffer, data):
     """:func:`run_sequential_loop`'s jitted loop for these collected ``fields`` (one per sampler, fields and, for a
     sampler without ``jit_model_args``, data: numpyro's transition then closes over them).
 
@@ -890,15 +890,16 @@ def _sequential_loop(mcmc, fields, buffer):
     from numpyro.util import cond, identity
 
     loops = mcmc.__dict__.setdefault("sequential_loops", {})
-    data = None if mcmc._jit_model_args else mcmc._args[0]
+    if mcmc._jit_model_args:
+        data = None  # one loop for all data
     key = (fields, id(data))
     if key not in loops or loops[key][1] is not data:  # the data kept with the loop: an id is not reused meanwhile
         sample_fn, postprocess_fn = mcmc._get_cached_fns()  # numpyro's (for this data unless jit_model_args)
         transform = _collect_and_postprocess(postprocess_fn, fields, ())
 
-        def loop(state, data, upper, start, thinning):
-            # jit_model_args: numpyro's state carries the data as (data,), {}; else the transition has them
-            val = (state, (data,), {}) if mcmc._jit_model_args else (state,)
+        def loop(state, traced_data, upper, start, thinning):
+            # jit_model_args: numpyro's state carries the data as (data,), {}; else the transition closes over them
+            val = (state, (traced_data,), {}) if mcmc._jit_model_args else (state,)
 
             def empty(x):  # numpyro's fori_collect map_fn
                 nx = jnp.asarray(x)
