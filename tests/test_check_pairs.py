@@ -135,7 +135,7 @@ def test_item_hessian_with_pairs_is_the_full_hessian():
     dim, _, _, _, hvps = inference._laplace_functions(mcmc, data)
     x = np.random.default_rng(0).normal(size=dim) * 0.3
     full = np.asarray(hvps(jnp.asarray(x), jnp.eye(dim), data))
-    hess, index = inference.item_hessian(mcmc, data, x, n, data["pairs"])
+    hess, index = inference.item_hessian(mcmc, data, x, n, data["pairs"], hvps)  # AD products: the assembly exact
     np.testing.assert_allclose(hess, full, rtol=0, atol=1e-9 * np.abs(full).max())
     # the two vehicles' parameters do interact: probing all rows at once (no pairs) would mix these terms in
     a, b = data["pairs"][0]

@@ -13,7 +13,8 @@ from bayes_sideswipe import inference, synthetic
 def test_the_hessian_assembled_from_per_test_probes_is_the_full_hessian():
     """Tests interact only through the population and effect sites, so one probe per per-test site (6) and one
     per shared position (the effect's, the mu/mu0 populations' 3 and, under the default Bernstein e, its 8
-    logits) give the whole Hessian."""
+    logits) give the whole Hessian; the products by differences of the gradient (inference.gradient_differences)
+    agree with forward-over-forward AD."""
     (tire,) = E.load_effects(["tire_impulse"])
     n = C.E_BASIS  # as many tests as the Bernstein logits: a shared site of the per-test shape stays shared
     records, truth = synthetic.generate(n, effects=(tire,), effect_params=(MODERATE["tire_impulse"],), seed=3,

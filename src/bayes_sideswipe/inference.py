@@ -970,6 +970,7 @@ def _warmup_and_draws(step, postprocess_fn, num_warmup, num_samples, state, data
 
 LAPLACE_STARTS = 8
 LAPLACE_SPREAD = 2.0
+FD_STEP = 1e-4  # unconstrained units: see gradient_differences
 
 
 def one_blas_thread():
@@ -996,10 +997,10 @@ def laplace_start(mcmc, data, seed):
     :data:`LAPLACE_SPREAD` times, so that R-hat still sees a chain that finds
     another mode.
     """
-    _, unravel, _, hessian, _ = _laplace_functions(mcmc, data)
+    dim, unravel, value_and_grad, _, _ = _laplace_functions(mcmc, data)
     with one_blas_thread():
         best = laplace_mode(mcmc, data, seed)
-        hess = np.asarray(hessian(jnp.asarray(best.x), data))
+        hess = gradient_differences(value_and_grad, best.x, np.eye(dim), data)
         return _gaussian_starts(best.x, hess, unravel, mcmc.num_chains, seed)
 
 
@@ -1022,8 +1023,8 @@ def laplace_start_items(mcmc, data, seed, n, dense=(), pairs=None):
     """:func:`laplace_start` for ``n`` items that interact only through shared sites (``check``'s tests, issue 12).
 
     A site of shape ``(n,)`` inside a plate is per item; every other site is shared. The
-    Hessian is assembled from one Hessian-vector product per per-item site
-    (probing it in all items at once: the items' blocks do not overlap) and
+    Hessian is assembled from one Hessian-vector product (:func:`gradient_differences`) per per-item
+    site (probing it in all items at once: the items' blocks do not overlap) and
     one per shared scalar, instead of a ``dim``-square forward-over-forward
     Hessian (149 s for a 40-test check, against 3.4 s). One L-BFGS start, not
     :data:`LAPLACE_STARTS`: the chains still start apart (widened draws).
@@ -1046,15 +1047,17 @@ def laplace_start_items(mcmc, data, seed, n, dense=(), pairs=None):
     return init, inverse_mass
 
 
-def item_hessian(mcmc, data, x, n, pairs=None):
+def item_hessian(mcmc, data, x, n, pairs=None, hvps=None):
     """``(hessian, index)`` of the potential at flat ``x`` for ``n`` items that interact only through shared sites.
 
     See :func:`laplace_start_items`; ``index``: site -> its positions in ``x`` (numpyro's sorted ravel order).
     ``pairs``: (m, 2) item indices that also interact with each other (``check``'s vehicle-to-vehicle
     tests): their second members are probed apart from the other items, so each probe still touches at
-    most one item of every interacting group.
+    most one item of every interacting group. ``hvps(x, probes, data)``: the Hessian times each probe;
+    by default :func:`gradient_differences` of the compiled gradient the mode search already has.
     """
-    dim, unravel, _, _, hvps = _laplace_functions(mcmc, data)
+    dim, unravel, value_and_grad, _, _ = _laplace_functions(mcmc, data)
+    hvps = hvps or functools.partial(gradient_differences, value_and_grad)
     positions = unravel(jnp.arange(dim, dtype=float))  # each site's positions in x, in the site's shape
     index = {k: np.asarray(v).astype(int).ravel() for k, v in positions.items()}
     # per item: inside a plate, one value per item (a shared vector of n values, such as check's 8
@@ -1089,6 +1092,28 @@ def item_hessian(mcmc, data, x, n, pairs=None):
     hess[:, shared] = hv[rest:].T  # a shared probe's product is that column exactly
     hess[shared, :] = hv[rest:]
     return hess, index
+
+
+def gradient_differences(value_and_grad, x, probes, data, h=FD_STEP):
+    """The Hessian times each row of ``probes``: central differences of ``value_and_grad``'s gradient along
+    it at steps ``h`` and ``h / 2``, Richardson-extrapolated (error of order ``h**4``).
+
+    Why not forward-over-reverse AD (``_laplace_functions``' ``hvps``): that is one more program
+    to compile per model shape (5-15 s for a 40-test check, 10 s for a rest-position case's
+    forward-over-forward Hessian; 165 s of the test suite; issue 12) for a matrix that only sets
+    the chains' starts and first mass. At the mode the products agree with AD to 4e-10 (a 40-test
+    check) and 6e-11 (``tests/data/barrier_rest.yaml``) of the largest entry; that case's
+    curvature changes fast, so a larger step is worse there (1e-6 at ``h = 1e-3``).
+    """
+    x = np.asarray(x, dtype=float)
+
+    def grad(y):
+        return np.asarray(value_and_grad(jnp.asarray(y), data)[1])
+
+    def central(v, step):
+        return (grad(x + step * v) - grad(x - step * v)) / (2 * step)
+
+    return np.stack([(4 * central(v, h / 2) - central(v, h)) / 3 for v in np.asarray(probes, dtype=float)])
 
 
 def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
