@@ -52,16 +52,18 @@ def test_learned_populations_move_toward_the_database():
 
 
 def test_check_command_end_to_end(tmp_path, capsys):
-    """The command, its outputs and its exit status. A short run (2 x (300 + 300)): this test is about the
-    command; finding, naming and sizing at full length are test_check.py's. Too short for the ESS gate, so
-    the command must say so and exit 1; with --allow-unreliable the same run says so and exits 0."""
+    """The command, its outputs and its exit status. A short run (2 x (150 + 150), SHORT's lengths, so its
+    base fit's compiled loop is test_same_seed_same_numbers'): this test is about the command; finding,
+    naming and sizing at full length are test_check.py's. Too short for the ESS gate, so the command must
+    say so and exit 1; with --allow-unreliable the same run says so and exits 0."""
     from bayes_sideswipe.cli import main
 
     csv = tmp_path / "hidden.csv"
     assert main(["synthetic", "--out", str(csv), "--hidden", "marker_offset:dx=0.35,dy=0.25", "--seed", "7"]) == 0
     out = tmp_path / "out"
     args = ["check", "--tests", str(csv), "--effects", "tire_impulse,marker_offset",
-            "--max-effects", "1", "--no-progress", "--chains", "2", "--warmup", "300", "--draws", "300"]
+            "--max-effects", "1", "--no-progress", "--chains", "2", "--warmup", str(SHORT["warmup"]),
+            "--draws", str(SHORT["draws"])]
     code = main(args + ["--out", str(out), "--history", str(tmp_path / "h.json")])
     captured = capsys.readouterr()
     assert code == 1, captured.out
