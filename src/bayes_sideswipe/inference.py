@@ -1099,7 +1099,7 @@ def gradient_differences(value_and_grad, x, probes, data, h=FD_STEP):
     it at steps ``h`` and ``h / 2``, Richardson-extrapolated (error of order ``h**4``).
 
     Why not forward-over-reverse AD (``_laplace_functions``' ``hvps``): that is one more program
-    to compile per model shape (5-15 s for a 40-test check, 10 s for a rest-position case's
+    to compile per model shape (5-15 s for a 40-test check, 10-31 s for a rest-position case's
     forward-over-forward Hessian; 165 s of the test suite; issue 12) for a matrix that only sets
     the chains' starts and first mass. At the mode the products agree with AD to 4e-10 (a 40-test
     check) and 6e-11 (``tests/data/barrier_rest.yaml``) of the largest entry; that case's
@@ -1175,7 +1175,9 @@ def _unconstrained_layout(model, data):
 def _laplace_functions(mcmc, data):
     """``(dim, unravel, value_and_grad, hessian, hvps)`` of the potential in ``(x, data)``, kept on the sampler.
 
-    ``hvps(x, probes, data)``: the Hessian times each row of ``probes``.
+    ``hvps(x, probes, data)``: the Hessian times each row of ``probes``. ``hessian`` and ``hvps`` are
+    AD, jitted only when called: the references the tests hold :func:`gradient_differences` to (the starts
+    use that, with no program of its own).
 
     The data are an argument, not constants, so every case of the sampler's shape reuses one
     compilation (an SBC of a rest-position case compiled the optimiser's gradient and Hessian
