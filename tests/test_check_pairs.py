@@ -132,12 +132,12 @@ def test_item_hessian_with_pairs_is_the_full_hessian():
     data, _ = C.prepare(records, C.Settings())
     n = data["obs"].shape[0]
     mcmc = C._sampler((), C.Settings(chains=1, warmup=10, draws=10), n, False, C.n_pairs(data))
-    dim, _, value_and_grad, _, _ = inference._laplace_functions(mcmc, data)
+    dim, _, value_and_grad, _ = inference._laplace_functions(mcmc, data)
     x = np.random.default_rng(0).normal(size=dim) * 0.3
     full = inference.gradient_differences(value_and_grad, x, np.eye(dim), data)
     # the probes' products from this very matrix, so the assembly alone is tested (test_check_sampler.py
     # tests the differences against AD)
-    hess, index = inference.item_hessian(mcmc, data, x, n, data["pairs"], lambda x, probes, d: probes @ full.T)
+    hess, index = inference.item_hessian(mcmc, data, x, n, data["pairs"], lambda _x, probes, _d: probes @ full.T)
     np.testing.assert_allclose(hess, full, rtol=0, atol=1e-9 * np.abs(full).max())
     # the two vehicles' parameters do interact: probing all rows at once (no pairs) would mix these terms in
     a, b = data["pairs"][0]

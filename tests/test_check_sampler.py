@@ -1,5 +1,6 @@
 """check's sampler start (issue 12): the Laplace approximation from per-test structure, and the pilot's mass."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -22,7 +23,8 @@ def test_the_hessian_assembled_from_per_test_probes_is_the_full_hessian():
     settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=1)
     data, _ = C.prepare(records, settings)
     mcmc = C._sampler((tire,), settings, n)
-    dim, _, _, full_hessian, _ = inference._laplace_functions(mcmc, data)
+    dim, _, _, potential = inference._laplace_functions(mcmc, data)
+    full_hessian = jax.jit(jax.jacfwd(jax.jacfwd(potential)))  # the AD reference
     x = np.random.default_rng(0).uniform(-1.5, 1.5, dim)  # anywhere, not only at the mode
     hess, index = inference.item_hessian(mcmc, data, x, n)
     full = np.asarray(full_hessian(jnp.asarray(x), data))

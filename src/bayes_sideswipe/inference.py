@@ -728,6 +728,11 @@ def build_mcmc(case, components, *, progress=True):
     return mcmc
 
 
+def _kept(thinning):
+    """A progress line's note on a thinned run."""
+    return f", one in {thinning} kept" if thinning > 1 else ""
+
+
 @contextlib.contextmanager
 def _progress_lines(mcmc, show_progress, lines, what=None):
     """Around a run: "compiling ..." on a sampler's first run, and with ``lines`` a line before and one after.
@@ -747,8 +752,8 @@ def _progress_lines(mcmc, show_progress, lines, what=None):
             "the persistent cache shortens later runs) ...")
     lines = lines and show_progress
     if lines:
-        kept = f", one in {mcmc.thinning} kept" if mcmc.thinning > 1 else ""
-        say(what or f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws{kept}) ...")
+        say(what or f"sampling {mcmc.num_chains} chains x ({mcmc.num_warmup} warm-up + {mcmc.num_samples} draws"
+                    f"{_kept(mcmc.thinning)}) ...")
     t0 = time.perf_counter()
     yield
     if lines:
@@ -860,8 +865,7 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
     chains = mcmc.num_chains
     keys = jax.random.split(rng_key, chains) if chains > 1 and is_prng_key(rng_key) else rng_key
     runs = []
-    kept = f", one in {thin} kept" if thin > 1 else ""
-    what = f"pilot warm-up: {chains} chains x {mcmc.num_warmup}{kept} ..." if warmup else None  # else the default line
+    what = f"pilot warm-up: {chains} chains x {mcmc.num_warmup}{_kept(thin)} ..." if warmup else None  # else the default
     with _progress_lines(mcmc, show_progress, lines=True, what=what):
         for c in range(chains):
             pick = (lambda x: x[c]) if chains > 1 else (lambda x: x)
@@ -997,7 +1001,7 @@ def laplace_start(mcmc, data, seed):
     :data:`LAPLACE_SPREAD` times, so that R-hat still sees a chain that finds
     another mode.
     """
-    dim, unravel, value_and_grad, _, _ = _laplace_functions(mcmc, data)
+    dim, unravel, value_and_grad, _ = _laplace_functions(mcmc, data)
     with one_blas_thread():
         best = laplace_mode(mcmc, data, seed)
         hess = gradient_differences(value_and_grad, best.x, np.eye(dim), data)
@@ -1056,7 +1060,7 @@ def item_hessian(mcmc, data, x, n, pairs=None, hvps=None):
     most one item of every interacting group. ``hvps(x, probes, data)``: the Hessian times each probe;
     by default :func:`gradient_differences` of the compiled gradient the mode search already has.
     """
-    dim, unravel, value_and_grad, _, _ = _laplace_functions(mcmc, data)
+    dim, unravel, value_and_grad, _ = _laplace_functions(mcmc, data)
     hvps = hvps or functools.partial(gradient_differences, value_and_grad)
     positions = unravel(jnp.arange(dim, dtype=float))  # each site's positions in x, in the site's shape
     index = {k: np.asarray(v).astype(int).ravel() for k, v in positions.items()}
@@ -1098,7 +1102,7 @@ def gradient_differences(value_and_grad, x, probes, data, h=FD_STEP):
     """The Hessian times each row of ``probes``: central differences of ``value_and_grad``'s gradient along
     it at steps ``h`` and ``h / 2``, Richardson-extrapolated (error of order ``h**4``).
 
-    Why not forward-over-reverse AD (``_laplace_functions``' ``hvps``): that is one more program
+    Why not forward-over-reverse AD (a jitted ``jvp`` of the gradient): that is one more program
     to compile per model shape (5-15 s for a 40-test check, 10-31 s for a rest-position case's
     forward-over-forward Hessian; 165 s of the test suite; issue 12) for a matrix that only sets
     the chains' starts and first mass. At the mode the products agree with AD to 4e-10 (a 40-test
@@ -1121,7 +1125,7 @@ def laplace_mode(mcmc, data, seed, starts=LAPLACE_STARTS):
     uniform starts in (-INIT_RADIUS, INIT_RADIUS), as the sampler's own init_to_uniform."""
     from scipy.optimize import minimize
 
-    dim, _, value_and_grad, _, _ = _laplace_functions(mcmc, data)
+    dim, _, value_and_grad, _ = _laplace_functions(mcmc, data)
     keys = jax.random.split(jax.random.PRNGKey(seed + 7919), starts)
 
     def fun(x):
@@ -1173,11 +1177,10 @@ def _unconstrained_layout(model, data):
 
 
 def _laplace_functions(mcmc, data):
-    """``(dim, unravel, value_and_grad, hessian, hvps)`` of the potential in ``(x, data)``, kept on the sampler.
+    """``(dim, unravel, value_and_grad, potential)`` of the potential in ``(x, data)``, kept on the sampler.
 
-    ``hvps(x, probes, data)``: the Hessian times each row of ``probes``. ``hessian`` and ``hvps`` are
-    AD, jitted only when called: the references the tests hold :func:`gradient_differences` to (the starts
-    use that, with no program of its own).
+    ``value_and_grad`` is jitted (the mode search's, and :func:`gradient_differences`' Hessian);
+    ``potential(x, data)`` is not: the tests build their AD references from it.
 
     The data are an argument, not constants, so every case of the sampler's shape reuses one
     compilation (an SBC of a rest-position case compiled the optimiser's gradient and Hessian
@@ -1194,12 +1197,7 @@ def _laplace_functions(mcmc, data):
         def potential(x, d):
             return potential_energy(model, (d,), {}, unravel(x))
 
-        def hvps(x, probes, d):
-            grad = jax.grad(potential)
-            return jax.vmap(lambda v: jax.jvp(lambda y: grad(y, d), (x,), (v,))[1])(probes)
-
-        fns = (flat.shape[0], unravel, jax.jit(jax.value_and_grad(potential)),
-               jax.jit(jax.jacfwd(jax.jacfwd(potential))), jax.jit(hvps))
+        fns = (flat.shape[0], unravel, jax.jit(jax.value_and_grad(potential)), potential)
         mcmc.laplace_functions = fns
     return fns
 
