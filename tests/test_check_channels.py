@@ -1,5 +1,5 @@
-"""Student-t channels (``channels="student"``; issue 11): one density in the model, the criticism and the
-score tests. No sampling: draws from the model's prior stand in for a posterior."""
+"""Student-t and contaminated-Normal channels (``channels="student"``, ``"outlier"``; issue 11): one density
+in the model, the criticism and the score tests. No sampling: draws from the model's prior stand in for a posterior."""
 
 import math
 
@@ -35,6 +35,28 @@ def test_student_score_is_the_t_location_score_with_unit_variance():
     assert c_big == pytest.approx(1.0, abs=1e-6)
 
 
+def test_outlier_score_is_the_contaminated_location_score_with_unit_variance():
+    p, kappa = C.OUTLIER_P, C.OUTLIER_SCALE
+    law = C.ContaminatedNormal(p, kappa)
+    x = np.linspace(-30.0, 30.0, 61)
+    dens = (1 - p) * stats.norm.pdf(x) + p * stats.norm.pdf(x, scale=kappa)
+    np.testing.assert_allclose(np.exp(law.logpdf(x)), dens, rtol=1e-12)
+    np.testing.assert_allclose(law.cdf(x), (1 - p) * stats.norm.cdf(x) + p * stats.norm.cdf(x, scale=kappa), rtol=1e-12)
+    h = 1e-6
+    np.testing.assert_allclose(law.score(x), -(law.logpdf(x + h) - law.logpdf(x - h)) / (2 * h), rtol=1e-6, atol=1e-9)
+    psi, c = C._outlier_score(x, p, kappa)
+    var = integrate.quad(lambda t: C._outlier_score(np.array(t), p, kappa)[0] ** 2 * np.exp(law.logpdf(t)),
+                         -np.inf, np.inf, limit=200)[0]
+    assert var == pytest.approx(1.0, rel=1e-7)
+    # the body is the Normal's, a gross error's pull is small: psi ~ r within 1 sigma, ~ r / kappa^2 far out
+    np.testing.assert_allclose(psi[np.abs(x) <= 1] * math.sqrt(c), x[np.abs(x) <= 1], rtol=0.05)
+    np.testing.assert_allclose(psi[np.abs(x) >= 8] * math.sqrt(c), x[np.abs(x) >= 8] / kappa**2, rtol=1e-3)
+    # replicates follow the law (one in a hundred a gross error)
+    draws = law.rvs(200_000, np.random.default_rng(0))
+    assert stats.kstest(draws, law.cdf).pvalue > 0.01
+    assert np.mean(np.abs(draws) > 5) == pytest.approx(p * 2 * stats.norm.sf(5 / kappa), rel=0.15)
+
+
 @pytest.fixture(scope="module")
 def records():
     from bayes_sideswipe import synthetic
@@ -48,6 +70,7 @@ def test_criticism_and_model_use_the_same_channel_density(records):
     for channels in C.CHANNELS:
         data, _ = C.prepare(records, C.Settings(channels=channels))
         assert ("channel_df" in data) == (channels == "student")
+        assert ("channel_outlier" in data) == (channels == "outlier")
         samples = prior_draws(data, C.TEST_SITES)
         fit = C.criticise(data, (), samples)
         flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
@@ -61,15 +84,17 @@ def test_criticism_and_model_use_the_same_channel_density(records):
         assert np.all((fit.loo_pit[np.isfinite(fit.loo_pit)] >= 0) & (fit.loo_pit[np.isfinite(fit.loo_pit)] <= 1))
         totals[channels] = fit.loglik.sum()
     assert totals["normal"] != pytest.approx(totals["student"])  # the switch changes the density
+    assert totals["normal"] != pytest.approx(totals["outlier"])
 
 
-def test_score_is_the_gradient_of_the_student_log_likelihood(records):
-    """sum J_beta' r of the score tests (t channels) is d/d(beta) of the t log likelihood at the candidate's null,
-    the per-test parameters held (finite differences through :func:`check.predictions`)."""
+@pytest.mark.parametrize("channels", ["student", "outlier"])
+def test_score_is_the_gradient_of_the_channel_log_likelihood(records, channels):
+    """sum J_beta' r of the score tests (t or contaminated channels) is d/d(beta) of their log likelihood at the
+    candidate's null, the per-test parameters held (finite differences through :func:`check.predictions`)."""
     from bayes_sideswipe import effects as E
 
     cand = E.load_effects(["contact_moment"])[0]
-    data, _ = C.prepare(records, C.Settings(channels="student"))
+    data, _ = C.prepare(records, C.Settings(channels=channels))
     rng = np.random.default_rng(2)
     n = data["obs"].shape[0]
     theta = np.stack([rng.uniform(0.05, 0.3, n), np.where(data["sideswipe"], rng.uniform(0.2, 0.8, n), 0.99),
@@ -80,15 +105,17 @@ def test_score_is_the_gradient_of_the_student_log_likelihood(records):
     def loglik(lam):
         pred = np.asarray(C.predictions(data["phys"], *theta.T, (cand,), ({"lam": lam},)))
         m = data["mask"] > 0
-        law = _t(C.CHANNEL_DF, pred[m], data["sigma"][m])
-        return law.logpdf(data["obs"][m]).sum()
+        if channels == "student":
+            return _t(C.CHANNEL_DF, pred[m], data["sigma"][m]).logpdf(data["obs"][m]).sum()
+        r = (data["obs"][m] - pred[m]) / data["sigma"][m]
+        return (C.ContaminatedNormal(C.OUTLIER_P, C.OUTLIER_SCALE).logpdf(r) - np.log(data["sigma"][m])).sum()
 
     null, h = cand.params[0].null, 1e-6
     assert score == pytest.approx((loglik(null + h) - loglik(null - h)) / (2 * h), rel=1e-5)
 
 
 def test_unknown_channels_are_refused(records):
-    with pytest.raises(InputError, match=r"channels: expected one of \('normal', 'student'\), got 'cauchy'"):
+    with pytest.raises(InputError, match=r"channels: expected one of \('normal', 'student', 'outlier'\), got 'cauchy'"):
         C.prepare(records, C.Settings(channels="cauchy"))
 
 

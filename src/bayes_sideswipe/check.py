@@ -48,6 +48,10 @@ E_BASIS = 8  # Bernstein basis size of e_prior="bernstein" (Beta(j, E_BASIS + 1 
 E_BASIS_FLOOR = 0.05  # share of a uniform spread over the basis in the centre of its weights (no weight near 0)
 TEST_SITES = ("e", "mu_frac", "mu_ns_u", "phi_z", "k", "d_z")  # the model's per-test sites (its plate)
 CHANNEL_DF = 5.0  # degrees of freedom of channels="student" (sd = the stated sigma; see channel_scale)
+# channels="outlier": each measured value is, with probability OUTLIER_P, a gross error of sd OUTLIER_SCALE
+# times its stated sigma (a lost marker, a wrong frame), else Normal with its sigma (ContaminatedNormal)
+OUTLIER_P = 0.05
+OUTLIER_SCALE = 4.0
 
 
 @dataclass(frozen=True)
@@ -68,15 +72,16 @@ class Settings:
     e_prior: str = "bernstein"  # per-test e: "bernstein" (a Bernstein mixture population learned from the
     # tests, :func:`_bernstein_e`; the default since session 21), "weak" (Uniform(0, 1)), "group" (the group
     # prior's Beta) or "learned" (a Beta population learned from them, :func:`_learned_e`); see prepare
-    channels: str = "normal"  # each measured value about its prediction: "normal" (sd sigma) or "student"
-    # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale)
+    channels: str = "normal"  # each measured value about its prediction: "normal" (sd sigma), "student"
+    # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale) or
+    # "outlier" (Normal with sd sigma, or with probability OUTLIER_P a gross error; ContaminatedNormal)
     discrepancy: str = ""  # a learned extra sd added to each sigma in quadrature (model, with_tau): "" none,
     # "channel" one per channel shared by the tests, "group" one per channel and group (DISCREPANCIES)
 
 
 POPULATIONS = ("fixed", "learned", "bernstein")
 E_PRIORS = ("weak", "group", "learned", "bernstein")
-CHANNELS = ("normal", "student")
+CHANNELS = ("normal", "student", "outlier")
 DISCREPANCIES = ("", "channel", "group")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
@@ -147,6 +152,8 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
         model_data["mu_basis_centre"] = bernstein_centre(*model_data["mu_ab"][0])
     if settings.channels == "student":  # its presence switches every channel density (model, criticise, score tests)
         model_data["channel_df"] = np.asarray(CHANNEL_DF)
+    if settings.channels == "outlier":  # likewise (model, criticise, score tests)
+        model_data["channel_outlier"] = np.asarray([OUTLIER_P, OUTLIER_SCALE])
     if settings.discrepancy not in DISCREPANCIES:
         raise InputError(f"discrepancy: expected one of {DISCREPANCIES}, got {settings.discrepancy!r}")
     if settings.discrepancy == "group" and open_group.any():  # the likelihood would depend on the unknown group
@@ -321,10 +328,13 @@ def _loglik_fn(effects):
         mu_frac = jnp.where(data["sideswipe"] | data["open_group"], mu, mu_ns)
         pred = predictions(data["phys"], e, mu_frac, phi, k, d, effects, _unpack(effects, flat), n_pairs(data))
         if "channel_df" in data:
-            law = dist.StudentT(data["channel_df"], pred, channel_scale(data))
+            lp = dist.StudentT(data["channel_df"], pred, channel_scale(data)).log_prob(data["obs"])
+        elif "channel_outlier" in data:
+            law = ContaminatedNormal(*data["channel_outlier"], xp=jnp)
+            lp = law.logpdf((data["obs"] - pred) / data["sigma"]) - jnp.log(data["sigma"])
         else:
-            law = dist.Normal(pred, data["sigma"])
-        return jnp.sum(data["mask"] * law.log_prob(data["obs"]))
+            lp = dist.Normal(pred, data["sigma"]).log_prob(data["obs"])
+        return jnp.sum(data["mask"] * lp)
 
     return jax.jit(f)
 
@@ -432,6 +442,55 @@ def channel_scale(data):
         return data["sigma"]
     nu = data["channel_df"]
     return data["sigma"] * ((nu - 2.0) / nu) ** 0.5
+
+
+class ContaminatedNormal:
+    """The standardised channel law of ``channels="outlier"``: ``(1 - p) N(0, 1) + p N(0, kappa^2)``.
+
+    A measured value is Normal about its prediction with its stated sigma, except that with probability
+    ``p`` it is a gross error of sd ``kappa`` sigma (issue 11: one outlying value per off-model database
+    pulled a shared effect's size off its truth). Unlike a Student-t the body is the Normal's: within 2
+    sigma (p = 0.05, kappa = 4) the log densities differ by under 0.04, at 3 sigma by 0.59, at 6 sigma
+    by 12.5. (p = 0.01, kappa = 10, tried first, made each test's parameters bimodal, fit or gross error,
+    and the base fits failed the diagnostics gate: docs/criticism.md.) ``xp``: numpy (``cdf``, ``rvs``,
+    :meth:`score`) or jax.numpy (``logpdf`` in the model).
+    """
+
+    def __init__(self, p, kappa, xp=np):
+        self.p, self.kappa, self.xp = p, kappa, xp
+
+    def _parts(self, x):
+        xp, half_log_2pi = self.xp, 0.5 * math.log(2 * math.pi)
+        body = xp.log1p(-self.p) - 0.5 * x**2 - half_log_2pi
+        gross = xp.log(self.p) - xp.log(self.kappa) - 0.5 * (x / self.kappa) ** 2 - half_log_2pi
+        return body, gross
+
+    def logpdf(self, x):
+        return self.xp.logaddexp(*self._parts(x))
+
+    def cdf(self, x):
+        from scipy.special import ndtr
+
+        return (1 - self.p) * ndtr(x) + self.p * ndtr(x / self.kappa)
+
+    def rvs(self, size, random_state):
+        z = random_state.standard_normal(size)
+        return z * np.where(random_state.uniform(size=size) < self.p, self.kappa, 1.0)
+
+    def score(self, x):
+        """``-d/dx log f(x)``: the location score per sigma, the gross component's share of x's pull removed."""
+        from scipy.special import expit
+
+        body, gross = self._parts(x)
+        w = expit(body - gross)  # the body's share of the density at x
+        return x * (w + (1 - w) / self.kappa**2)
+
+    def information(self):
+        """Fisher information of the location per sigma^-2, ``E[score^2]`` (quadrature)."""
+        from scipy import integrate
+
+        f = lambda x: self.score(np.asarray(x)) ** 2 * np.exp(self.logpdf(np.asarray(x)))  # noqa: E731
+        return 2 * integrate.quad(f, 0, np.inf, limit=200)[0]
 
 
 def _learned_population(data, mu, u):
@@ -854,7 +913,12 @@ def criticise(data, effects, samples, diverging=0):
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
     # The channel law standardised: Normal, or Student-t in units of its scale (channel_scale), each
     # draw's own with a discrepancy: (S, n, C), else (1, n, C)
-    law = stats.t(data["channel_df"]) if "channel_df" in data else stats.norm()
+    if "channel_df" in data:
+        law = stats.t(data["channel_df"])
+    elif "channel_outlier" in data:
+        law = ContaminatedNormal(*np.asarray(data["channel_outlier"]))
+    else:
+        law = stats.norm()
     scale = channel_scale(with_tau(data, flat["tau"]) if "tau" in flat else dict(data, sigma=sigma[None]))
     ts = (obs[None] - pred) / scale
     ll_c = np.where(mask[None], law.logpdf(ts) - np.log(scale), 0.0)
@@ -1046,7 +1110,8 @@ def _jacobian_fn(base_effects, candidate, pairs=False):
 
 def _jacobians(data, base_effects, current, candidate, theta):
     """Standardised residuals r (n, C), the blocks of J_theta and J_beta (n, C, q) at the candidate's null
-    (Student-t channels: r the pseudo-residuals and the Jacobians scaled, :func:`_student_score`).
+    (Student-t or contaminated channels: r the pseudo-residuals and the Jacobians scaled, :func:`_student_score`,
+    :func:`_outlier_score`).
 
     A block is ``(rows, J)``: the rows whose parameters interact (one barrier
     test's row; a vehicle-to-vehicle test's two) and their J_theta, (rows x C,
@@ -1077,6 +1142,9 @@ def _jacobians(data, base_effects, current, candidate, theta):
     if "channel_df" in data:  # Student-t channels: the score and information of its location (channel_scale)
         r, info = _student_score(r, float(data["channel_df"]))
         scale = scale * math.sqrt(info)
+    elif "channel_outlier" in data:
+        r, info = _outlier_score(r, *(float(x) for x in np.asarray(data["channel_outlier"])))
+        scale = scale * math.sqrt(info)
     blocks = [(rows, J * scale[rows].reshape(-1)[:, None]) for rows, J in blocks]  # J's rows: (vehicle, channel)
     return r, blocks, jb * scale[..., None]
 
@@ -1094,6 +1162,20 @@ def _student_score(r, nu):
     """
     c = nu * (nu + 1.0) / ((nu + 3.0) * (nu - 2.0))
     return (nu + 1.0) * r / (nu - 2.0 + r**2) / math.sqrt(c), c
+
+
+@functools.lru_cache(maxsize=8)
+def _outlier_information(p, kappa):
+    return ContaminatedNormal(p, kappa).information()
+
+
+def _outlier_score(r, p, kappa):
+    """Pseudo-residuals and Fisher information of contaminated channels (:class:`ContaminatedNormal`), as
+    :func:`_student_score` for the t: r becomes ``psi(r) / sqrt(c)``, ``c = E[psi^2]`` under the law. A value
+    far in the gross component's range enters with ``psi ~ r / kappa^2``; in the body ``psi ~ r`` and c is
+    near 1 (0.88 at p = 0.05, kappa = 4), so on outlier-free data the statistic is close to the Normal's."""
+    c = _outlier_information(p, kappa)
+    return ContaminatedNormal(p, kappa).score(np.asarray(r)) / math.sqrt(c), c
 
 
 def _efficient(blocks, Jb, prec):

@@ -318,9 +318,10 @@ def add_cli_arguments(p):
                    help="per-test e: a Bernstein mixture population learned from the tests (bernstein, default; "
                         "issue 11), Uniform(0, 1) (weak), the group prior's Beta (group) or a Beta population "
                         "learned from the tests (learned)")
-    p.add_argument("--channels", choices=("normal", "student"), default="normal",
-                   help="each measured value about its prediction: Normal with its sigma (default) or Student-t "
-                        "(5 df) with that sd, heavier-tailed so one outlying test weighs less")
+    p.add_argument("--channels", choices=("normal", "student", "outlier"), default="normal",
+                   help="each measured value about its prediction: Normal with its sigma (default), Student-t "
+                        "(5 df) with that sd, heavier-tailed so one outlying test weighs less, or 'outlier': Normal "
+                        "except that 5 %% of values may be gross errors of 4 sigma")
     p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group"),
                    help="learn a model discrepancy: an extra sd added to each sigma in quadrature, one per channel "
                         "shared by the tests (bare flag or 'channel') or one per channel and group ('group'); "

@@ -207,8 +207,9 @@ def add_cli_arguments(p):
     p.add_argument("--e-prior", choices=("weak", "group", "learned", "bernstein"), default="bernstein",
                    help="check's per-test e: a learned Bernstein mixture population (default), Uniform(0, 1), "
                         "the group prior's Beta or a learned Beta population")
-    p.add_argument("--channels", choices=("normal", "student"), default="normal",
-                   help="check's channel law: Normal (default) or Student-t with 5 df (check.Settings.channels)")
+    p.add_argument("--channels", choices=("normal", "student", "outlier"), default="normal",
+                   help="check's channel law: Normal (default), Student-t with 5 df, or Normal with 5 %% gross "
+                        "errors of 4 sigma (outlier) (check.Settings.channels)")
     p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group"),
                    help="check learns an extra sd per channel (bare flag or 'channel') or per channel and group "
                         "(check.Settings.discrepancy)")
