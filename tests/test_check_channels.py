@@ -132,3 +132,16 @@ def test_a_failed_gate_names_the_test_where_a_per_test_site_mixes_worst(records)
     assert any(p.startswith("R-hat of mu_frac") and f"at test {ids[3]} " in p for p in problems), problems
     assert any(p.startswith("bulk ESS of k") and f"at test {ids[6]} " in p for p in problems), problems
     assert not any("at test" in p for p in C.diagnostics_problems(fit))  # without the ids, no names
+
+
+def test_base_fit_of_contaminated_channels_draws_twice_and_thins():
+    """A base fit of ``channels="outlier"`` samples twice its draws and keeps every second (check.BASE_THINNING);
+    other base fits keep every draw, and a confirming fit thins by CONFIRM_THINNING whatever the law."""
+    from bayes_sideswipe import effects as E
+
+    s = C.Settings(channels="outlier")
+    base = C._sampler((), s, 12)
+    assert (base.num_samples, base.thinning) == (2 * s.draws, 2)
+    assert C._sampler((), C.Settings(), 12).thinning == 1
+    confirm = C._sampler(tuple(E.load_effects(["contact_moment"])), s, 12)
+    assert (confirm.num_samples, confirm.thinning) == (C.CONFIRM_THINNING * s.draws, C.CONFIRM_THINNING)

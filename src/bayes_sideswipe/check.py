@@ -745,7 +745,7 @@ def _sampler(effects, settings, n, mixture=False, pairs=0):
                                         learn_e=learn_e),
                       target_accept_prob=settings.target_accept, dense_mass=_dense_blocks(effects),
                       adapt_mass_matrix=not pilot)
-        thin = CONFIRM_THINNING if pilot else 1
+        thin = CONFIRM_THINNING if pilot else BASE_THINNING.get(settings.channels, 1)
         # No numpyro bar: run_nuts runs the chains with inference.run_sequential_loop (one compiled loop for
         # every chain and the pilot), which prints a line before and after instead.
         mcmc = MCMC(kernel, num_warmup=settings.warmup, num_samples=settings.draws * thin, thinning=thin,
@@ -817,6 +817,11 @@ def fit(data, effects=(), settings=Settings(), *, progress=False):
 
 
 CONFIRM_THINNING = 3  # a confirming fit samples three times its draws and keeps every third (see run_nuts)
+# A base fit of contaminated channels samples twice its draws and keeps every second: each test's parameters
+# can fit a value or call it a gross error, and at 4 x (500 + 750) the base fit failed the gate in 10 of the
+# 20 mixed off-model marker-offset databases, every time by a little (R-hat of mu_ns_u, mu_frac 1.010-1.014,
+# bulk ESS 306-394; docs/criticism.md).
+BASE_THINNING = {"outlier": 2}
 PILOT_SHRINK = 100.0  # pseudo-draws of the Laplace covariance in a confirming fit's mass-matrix estimate
 
 
