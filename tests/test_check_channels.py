@@ -51,7 +51,7 @@ def test_outlier_score_is_the_contaminated_location_score_with_unit_variance():
     # the body is the Normal's, a gross error's pull is small: psi ~ r within 1 sigma, ~ r / kappa^2 far out
     np.testing.assert_allclose(psi[np.abs(x) <= 1] * math.sqrt(c), x[np.abs(x) <= 1], rtol=0.05)
     np.testing.assert_allclose(psi[np.abs(x) >= 8] * math.sqrt(c), x[np.abs(x) >= 8] / kappa**2, rtol=1e-3)
-    # replicates follow the law (one in a hundred a gross error)
+    # replicates follow the law (a share p of them gross errors)
     draws = law.rvs(200_000, np.random.default_rng(0))
     assert stats.kstest(draws, law.cdf).pvalue > 0.01
     assert np.mean(np.abs(draws) > 5) == pytest.approx(p * 2 * stats.norm.sf(5 / kappa), rel=0.15)

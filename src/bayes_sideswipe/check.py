@@ -916,8 +916,8 @@ def criticise(data, effects, samples, diverging=0):
     pred = np.asarray(_predict_draws(tuple(effects))(data["phys"], flat["e"], mu, phi, flat["k"], d, eff,
                                                      pairs_of(data)))
     obs, sigma, mask = data["obs"], data["sigma"], data["mask"] > 0
-    # The channel law standardised: Normal, or Student-t in units of its scale (channel_scale), each
-    # draw's own with a discrepancy: (S, n, C), else (1, n, C)
+    # The channel law standardised: Normal, Student-t in units of its scale (channel_scale) or the
+    # contaminated Normal in units of sigma; the scale each draw's own with a discrepancy: (S, n, C), else (1, n, C)
     if "channel_df" in data:
         law = stats.t(data["channel_df"])
     elif "channel_outlier" in data:
