@@ -1115,8 +1115,7 @@ def _jacobian_fn(base_effects, candidate, pairs=False):
 
 def _jacobians(data, base_effects, current, candidate, theta):
     """Standardised residuals r (n, C), the blocks of J_theta and J_beta (n, C, q) at the candidate's null
-    (Student-t or contaminated channels: r the pseudo-residuals and the Jacobians scaled, :func:`_student_score`,
-    :func:`_outlier_score`).
+    (Student-t or contaminated channels: r the pseudo-residuals and the Jacobians scaled, :func:`_pseudo_residuals`).
 
     A block is ``(rows, J)``: the rows whose parameters interact (one barrier
     test's row; a vehicle-to-vehicle test's two) and their J_theta, (rows x C,
@@ -1144,14 +1143,20 @@ def _jacobians(data, base_effects, current, candidate, theta):
         blocks += [(list(rows), J.reshape(2 * C, 10)) for rows, J in zip(pair_index(theta.shape[0], n_p), pt)]
     scale = data["mask"] / data["sigma"]
     r = (data["obs"] - pred) * scale
-    if "channel_df" in data:  # Student-t channels: the score and information of its location (channel_scale)
-        r, info = _student_score(r, float(data["channel_df"]))
-        scale = scale * math.sqrt(info)
-    elif "channel_outlier" in data:
-        r, info = _outlier_score(r, *(float(x) for x in np.asarray(data["channel_outlier"])))
-        scale = scale * math.sqrt(info)
+    r, info = _pseudo_residuals(r, data)
+    scale = scale * math.sqrt(info)
     blocks = [(rows, J * scale[rows].reshape(-1)[:, None]) for rows, J in blocks]  # J's rows: (vehicle, channel)
     return r, blocks, jb * scale[..., None]
+
+
+def _pseudo_residuals(r, data):
+    """The channel law's pseudo-residuals of standardised residuals ``r`` and its Fisher information per
+    sigma^-2: ``r`` and 1 for Normal channels, :func:`_student_score` or :func:`_outlier_score` otherwise."""
+    if "channel_df" in data:  # Student-t channels: the score and information of its location (channel_scale)
+        return _student_score(r, float(data["channel_df"]))
+    if "channel_outlier" in data:
+        return _outlier_score(r, *(float(x) for x in np.asarray(data["channel_outlier"])))
+    return r, 1.0
 
 
 def _student_score(r, nu):

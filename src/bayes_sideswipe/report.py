@@ -563,9 +563,10 @@ def _fig_pair(rec):
             ax.set_ylabel(f"speed of {name} (km/h)")
     # One legend below the panels, as the other figures: a legend per panel at loc="best" searched the
     # 4000 draws for a free corner, 0.5-0.7 s of this figure's 1.7 s (issue 12)
-    legend = {}
+    legend = {}  # label -> handle, each label once
     for ax in axes.ravel():
-        legend.update(zip(*reversed(ax.get_legend_handles_labels())))
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
     fig.legend(list(legend.values()), list(legend), loc="outside lower center", ncol=len(legend), fontsize=8)
     fig.suptitle("Unknown speeds against the collision parameters (posterior draws)", fontsize=11)
     return fig
