@@ -1,6 +1,7 @@
 """The persistent compilation cache: whole entries renamed into place, no lock, no eviction (issue 12)."""
 
 import os
+import pickle
 
 import jax
 import pytest
@@ -62,7 +63,7 @@ def _program_args(n=3):
         return {"y": x * d["a"] + 1.0, "total": x.sum()}, d["a"]
 
     args = (jnp.arange(float(n)), {"a": jnp.asarray(2.5)})
-    return fn, args, jax.tree.structure(jax.eval_shape(fn, *args))
+    return fn, args
 
 
 def _same(a, b):
@@ -71,35 +72,36 @@ def _same(a, b):
 
 
 def test_an_exported_program_is_saved_once_and_found_by_its_key(tmp_path, monkeypatch):
-    fn, args, out_tree = _program_args()
-    first = _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
+    fn, args = _program_args()
+    first = _jaxcache.exported("t", lambda: fn, args, ("shape", 1), tmp_path)
     (saved,) = (tmp_path / _jaxcache.EXPORTED).iterdir()
     assert _same(first(*args), fn(*args))
     with monkeypatch.context() as m:  # a later call reads the file: nothing is traced or exported again
         m.setattr(jax.export, "export", lambda *a, **k: pytest.fail("exported again"))
-        again = _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
+        again = _jaxcache.exported("t", lambda: pytest.fail("made again"), args, ("shape", 1), tmp_path)
         assert _same(again(*args), first(*args))
     # Another key, other argument shapes, or other package sources: another program, never the saved one.
-    _jaxcache.exported("t", fn, args, out_tree, ("shape", 2), tmp_path)
-    _jaxcache.exported("t", fn, *_program_args(4)[1:], ("shape", 1), tmp_path)
+    _jaxcache.exported("t", lambda: fn, args, ("shape", 2), tmp_path)
+    _jaxcache.exported("t", lambda: fn, _program_args(4)[1], ("shape", 1), tmp_path)
     with monkeypatch.context() as m:
         m.setattr(_jaxcache, "_SOURCE_HASH", "an edited package")
-        _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
+        _jaxcache.exported("t", lambda: fn, args, ("shape", 1), tmp_path)
     with monkeypatch.context() as m:  # a program is lowered for one platform: another backend, another file
         m.setattr(jax, "default_backend", lambda: "gpu")
-        _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)
+        _jaxcache.exported("t", lambda: fn, args, ("shape", 1), tmp_path)
     assert len(list((tmp_path / _jaxcache.EXPORTED).iterdir())) == 5
     # A damaged file is exported afresh and replaced.
     monkeypatch.undo()
     saved.write_bytes(b"not a program" * 10)
-    assert _same(_jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path)(*args), fn(*args))
-    assert jax.export.deserialize(bytearray(saved.read_bytes()))
+    assert _same(_jaxcache.exported("t", lambda: fn, args, ("shape", 1), tmp_path)(*args), fn(*args))
+    out_tree, blob = pickle.loads(saved.read_bytes())  # the result's structure kept beside the program
+    assert out_tree == jax.tree.structure(fn(*args)) and jax.export.deserialize(bytearray(blob))
 
 
 def test_without_serialisation_the_caller_is_told_to_jit(tmp_path, monkeypatch):
     import sys
 
     monkeypatch.setitem(sys.modules, "jax._src.export.serialization", None)  # as without flatbuffers
-    fn, args, out_tree = _program_args()
-    assert _jaxcache.exported("t", fn, args, out_tree, ("shape", 1), tmp_path) is None
+    fn, args = _program_args()
+    assert _jaxcache.exported("t", lambda: fn, args, ("shape", 1), tmp_path) is None
     assert not (tmp_path / _jaxcache.EXPORTED).exists()

@@ -52,14 +52,17 @@ def test_same_case_and_seed_give_identical_numbers():
 
 
 def test_compiled_loop_draws_what_numpyros_run_draws():
-    """run_nuts samples with its own loop, compiled once per sampler and saved as a jax.export program (issue 12:
-    a further case of a shape no longer traces, lowers and loads its sampler again; a later process does not
-    trace it). Its chains must be numpyro's MCMC.run chains bit for bit, for the first case of a fresh sampler
-    and for a further case (other evidence, other seed), each against a fresh sampler: a case's numbers must
-    not depend on which cases ran before it in the process. Deterministic sites (functions of each draw)
-    agree to 1e-12: XLA compiles the saved program's arithmetic for them in another order (seen on the
-    pickup case's mixture weights, 1e-14 apart). (A jitted chain start, tried, gave other chains for the
-    further case here: not adopted.)"""
+    """run_nuts starts the chains with numpyro's kernel init traced into one program and samples with its own
+    loop, each compiled once per sampler and saved as a jax.export program (issue 12: a first case in a
+    process no longer starts its chains op by op, a further case does not trace, lower and load its sampler
+    again, a later process traces neither). For the first case of a fresh sampler and for a further case
+    (other evidence, other seed):
+    - a case's numbers do not depend on which cases ran before it in the process: the shared sampler's
+      chains equal a fresh sampler's bit for bit;
+    - the compiled start is numpyro's eager start (MCMC.run's) to rounding (XLA fuses its arithmetic);
+    - from numpyro's start, the loop draws numpyro's MCMC.run chains bit for bit (deterministic sites,
+      functions of each draw, to 1e-12: the saved program compiles their arithmetic in another order,
+      seen on the pickup case's mixture weights, 1e-14 apart)."""
     import jax
 
     base = small(load_case("cases/cf11002.yaml"))
@@ -81,22 +84,39 @@ def test_compiled_loop_draws_what_numpyros_run_draws():
     def states(mcmc):
         return {**mcmc.get_samples(group_by_chain=True), **mcmc.get_extra_fields(group_by_chain=True)}
 
-    shared, loops = fresh(), []
-    for i, case in enumerate((base, further)):
-        mine = states(inference.run_nuts(case, comps, progress=False, mcmc=shared))
-        loops.append(shared.compiled_loop)
-        ref = fresh()
-        inference.run_mcmc(ref, jax.random.PRNGKey(case.sampler.seed), inference.case_data(case, comps),
-                           show_progress=False, extra_fields=inference.SAMPLE_FIELDS[1:])
-        ref = states(ref)
+    def assert_same(mine, ref, latent, what):
         assert set(mine) == set(ref)
-        latent = set(shared.last_state.z) | set(inference.SAMPLE_FIELDS[1:])
         for site in ref:
             if site in latent:  # the chains themselves, and the sampler's statistics: bit for bit
-                np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(ref[site]), err_msg=f"case {i}: {site}")
-            else:  # deterministic sites, functions of the draws: the saved program's arithmetic may differ in the last bits
+                np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(ref[site]), err_msg=f"{what}: {site}")
+            else:
                 np.testing.assert_allclose(np.asarray(mine[site]), np.asarray(ref[site]), rtol=1e-12, atol=1e-300,
-                                           err_msg=f"case {i}: {site}")
+                                           err_msg=f"{what}: {site}")
+
+    shared, loops = fresh(), []
+    for i, case in enumerate((base, further)):
+        data, key = inference.case_data(case, comps), jax.random.PRNGKey(case.sampler.seed)
+        mine = states(inference.run_nuts(case, comps, progress=False, mcmc=shared))
+        loops.append(shared.compiled_loop)
+        latent = set(shared.last_state.z) | set(inference.SAMPLE_FIELDS[1:])
+        alone = states(inference.run_nuts(case, comps, progress=False, mcmc=fresh()))
+        for site in mine:
+            np.testing.assert_array_equal(np.asarray(mine[site]), np.asarray(alone[site]), err_msg=f"case {i}: {site}")
+        # The start: numpyro's eager kernel init, as MCMC.run calls it, against the compiled one.
+        keys = jax.random.split(key, shared.num_chains)
+        eager = fresh().sampler.init(keys, shared.num_warmup, None, model_args=(data,), model_kwargs={})
+        args = (keys, data, None, None)
+        compiled = inference._start_program(shared, args)(*args)
+        assert jax.tree.structure(compiled) == jax.tree.structure(eager)
+        for a, b in zip(jax.tree.leaves(compiled), jax.tree.leaves(eager)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12, err_msg=f"case {i}: start")
+        # The loop, from numpyro's start, against numpyro's MCMC.run.
+        ref = fresh()
+        inference.run_mcmc(ref, key, data, show_progress=False, extra_fields=inference.SAMPLE_FIELDS[1:])
+        draws, _ = shared.compiled_loop(eager, data)
+        from_eager = {**{k: np.swapaxes(v, 0, 1) for k, v in draws[0].items()},
+                      **{f: np.swapaxes(v, 0, 1) for f, v in zip(inference.SAMPLE_FIELDS[1:], draws[1:])}}
+        assert_same(from_eager, states(ref), latent, f"case {i}")
     assert loops[0] is loops[1]  # the further case ran the first one's compiled loop
     # to_datatree skips arviz's dims inference (the model has no plates): the same dims and values as with it.
     import arviz as az

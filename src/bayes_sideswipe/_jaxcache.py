@@ -67,28 +67,32 @@ EXPORTED = "exported"
 """Sub-folder of the cache folder holding serialised traced programs (``*.jaxexport``)."""
 
 
-def exported(name, fn, args, out_tree, key, folder):
-    """``fn`` as a ``jax.export`` of its jit for ``args``' shapes, loaded from ``folder`` if a process saved it.
+def exported(name, make, args, key, folder):
+    """``make()``'s function as a ``jax.export`` of its jit for ``args``' shapes, loaded from ``folder`` if a process
+    saved it.
 
     The persistent cache stores XLA's executables, but every process still
     traces and lowers a program before it can look one up: for the pickup
     case's NUTS loop that is about 4 s of a 6.5 s warm start (issue 12). An
     exported program is already traced and lowered, so a later process only
-    deserialises it (milliseconds) and finds its executable in the cache.
-    The program takes and returns flat lists of arrays (``args`` flattened;
-    ``out_tree`` is the structure of ``fn``'s result, which the caller
-    knows without tracing ``fn``), so no pytree type needs registering.
-    Its file name is a sha256 of ``key`` (what the program depends on beyond
-    the package: the caller's shape), the package's own Python sources, the
-    versions of jax, jaxlib and numpyro, the backend (a program is lowered for
-    one platform) and ``args``' tree and shapes, so an edited package, another
-    library version or a GPU install sharing the folder never loads a stale one.
-    Each file is renamed into place whole. Returns a function of ``*args``,
-    or None where serialisation is unavailable (the ``flatbuffers``
-    package): then the caller jits ``fn`` itself.
+    deserialises it (milliseconds) and finds its executable in the cache;
+    ``make`` (which may itself be costly: an initialised kernel) is called
+    only to export. The program takes and returns flat lists of arrays, so no
+    pytree type needs registering; the result's structure, seen while
+    tracing, is pickled beside it in the file (as the cache's executables,
+    the folder is trusted). Its file name is a sha256 of ``key`` (what the
+    program depends on beyond the package: the caller's shape), the
+    package's own Python sources, the versions of jax, jaxlib and numpyro,
+    the backend (a program is lowered for one platform) and ``args``' tree
+    and shapes, so an edited package, another library version or a GPU
+    install sharing the folder never loads a stale one. Each file is renamed
+    into place whole. Returns a function of ``*args``, or None where
+    serialisation is unavailable (the ``flatbuffers`` package): then the
+    caller jits the function itself.
     """
     import hashlib
     import importlib
+    import pickle
 
     import jax
 
@@ -98,18 +102,24 @@ def exported(name, fn, args, out_tree, key, folder):
         return None
     leaves, in_tree = jax.tree.flatten(args)
     digest = hashlib.sha256()
-    for part in (name, repr(key), _source_hash(), _versions(), jax.default_backend(), str(in_tree), str(out_tree),
+    for part in (name, repr(key), _source_hash(), _versions(), jax.default_backend(), str(in_tree),
                  jax.config.jax_enable_x64, [(jax.numpy.shape(x), str(jax.numpy.result_type(x))) for x in leaves]):
         digest.update(repr(part).encode() + b"\0")
     path = Path(folder) / EXPORTED / f"{name}-{digest.hexdigest()[:32]}.jaxexport"
     try:
-        program = jax.export.deserialize(bytearray(path.read_bytes()))
+        out_tree, blob = pickle.loads(path.read_bytes())
+        program = jax.export.deserialize(bytearray(blob))
     except Exception:  # absent (FileNotFoundError) or unreadable: export afresh, replacing it
+        fn, trees = make(), []
+
         def flat(*xs):
-            return jax.tree.leaves(fn(*jax.tree.unflatten(in_tree, xs)))
+            out = fn(*jax.tree.unflatten(in_tree, xs))
+            trees.append(jax.tree.structure(out))
+            return jax.tree.leaves(out)
 
         program = jax.export.export(jax.jit(flat))(*leaves)
-        _write_whole(path, program.serialize())
+        out_tree = trees[-1]
+        _write_whole(path, pickle.dumps((out_tree, bytes(program.serialize()))))
     return lambda *a: jax.tree.unflatten(out_tree, program.call(*jax.tree.leaves(a)))
 
 

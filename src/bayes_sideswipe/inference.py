@@ -802,37 +802,73 @@ SAMPLE_FIELDS = ("z", "diverging", "energy", "num_steps")
 
 
 def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=True):
-    """``mcmc.run(rng_key, data, init_params=...)`` for vectorized chains, with a loop compiled once per sampler.
+    """``mcmc.run(rng_key, data, init_params=...)`` for vectorized chains: a compiled chain start, then one compiled
+    loop, each compiled once per sampler and saved across processes.
 
-    numpyro's ``MCMC.run`` rebuilds its loop's jitted body at every run, so a
-    further case of a known shape in one process traced, lowered and loaded its
-    sampler again (about 1 s of a 3 s pickup case, issue 12). Here numpyro's
-    own chain start runs as in ``MCMC.run`` (eagerly: jitted, it gives other
-    bits), then one jitted loop, kept on the sampler, applies numpyro's
-    vectorized NUTS kernel ``num_warmup`` times and then collects
-    ``num_samples`` states (saved across processes by :func:`_loop_program`).
-    The chains (latent draws, energies, steps, divergences) are
-    ``MCMC.run``'s bit for bit, deterministic sites to 1e-12
-    (tests/test_reconstruct.py). The results are stored where ``MCMC.run``
-    stores them (private attributes: numpyro has no setter), so ``get_samples``
-    and arviz's ``from_numpyro`` read them as usual.
+    numpyro's ``MCMC.run`` starts the chains eagerly, op by op (about 3 s of
+    a warm first case in a process: hundreds of small programs looked up in
+    the cache), and rebuilds its loop's jitted body at every run. Here the
+    start is numpyro's own kernel init (the same uniform draws, step size and
+    mass matrix) traced into one program, :func:`_start_program`, and one
+    loop applies numpyro's vectorized NUTS kernel ``num_warmup`` times and
+    then collects ``num_samples`` states, :func:`_loop_program`; both are
+    saved by ``_jaxcache.exported``, so every process and every case of a
+    shape run the same two programs and a case's numbers do not depend on
+    what ran before it. The start agrees with numpyro's eager one to rounding
+    and, from numpyro's start, the loop draws ``MCMC.run``'s chains bit for
+    bit (tests/test_reconstruct.py). The results are stored where
+    ``MCMC.run`` stores them (private attributes: numpyro has no setter), so
+    ``get_samples`` and arviz's ``from_numpyro`` read them as usual.
     """
-    kernel = mcmc.sampler
     with _progress_lines(mcmc, show_progress, lines=True):
         init_params = jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)), init_params)
-        keys = jax.random.split(rng_key, mcmc.num_chains)  # as MCMC.run
-        step = getattr(mcmc, "vectorized_step", None)
-        state = kernel.init(keys, mcmc.num_warmup, init_params, model_args=(data,), model_kwargs={})
-        if step is None:  # numpyro's init vmaps its kernel over the chains; kept from the first run
-            mcmc.vectorized_step = step = kernel._sample_fn
-            mcmc.compiled_loop = _loop_program(mcmc, step, state, data)
-        else:  # each init wraps the kernel in one more vmap; the loop keeps the first one
-            kernel._sample_fn = step
+        args = (jax.random.split(rng_key, mcmc.num_chains), data, init_params,  # keys as MCMC.run's
+                mcmc.sampler._inverse_mass_matrix)  # a Laplace-started case's, else None
+        state = _start_program(mcmc, args)(*args)
+        bad = ~np.isfinite(np.asarray(state.potential_energy))
+        if bad.any():  # numpyro's eager start raises here; traced, it returns its last try
+            raise RuntimeError(f"no valid start for chain(s) {np.flatnonzero(bad).tolist()}: the log density is not "
+                               "finite at any of numpyro's tries; check the case's priors and evidence")
+        if getattr(mcmc, "compiled_loop", None) is None:
+            mcmc.compiled_loop = _loop_program(mcmc, args, state)
         states, last = mcmc.compiled_loop(state, data)
         mcmc._args, mcmc._kwargs = (data,), {}
         mcmc._states = {f: jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), v)  # (chain, draw, ...) as MCMC.run
                         for f, v in zip(SAMPLE_FIELDS, states)}
         mcmc._states_flat, mcmc._last_state = None, last
+
+
+def _chain_start(mcmc, keys, data, init_params, inverse_mass_matrix):
+    """numpyro's vectorized kernel init (``MCMC.run``'s) on a copy of the kernel, which keeps the init's
+    functions (the vectorized transition, the constraining map) as ``mcmc.started_kernel``."""
+    import copy
+
+    kernel = copy.copy(mcmc.sampler)  # init sets attributes: the shared kernel stays as built
+    kernel._inverse_mass_matrix = inverse_mass_matrix  # an argument of the program, not a constant in it
+    state = kernel.init(keys, mcmc.num_warmup, init_params, model_args=(data,), model_kwargs={})
+    mcmc.started_kernel = kernel
+    return state
+
+
+def _start_program(mcmc, args):
+    """:func:`_chain_start` compiled: one program per sampler and argument structure, saved as the loop is."""
+    programs = mcmc.__dict__.setdefault("start_programs", {})
+    key = jax.tree.structure(args)
+    if key not in programs:
+        fn = functools.partial(_chain_start, mcmc)
+        programs[key] = _exported(mcmc, "nuts-start", fn, args) or jax.jit(fn)
+    return programs[key]
+
+
+def _exported(mcmc, name, fn, args, make=None):
+    """``_jaxcache.exported`` for a build_mcmc sampler's shape; None where a user's effect file is traced into it
+    (not part of the package, so not in the saved program's key): then the caller jits in every process."""
+    from .effects import BUILTIN
+
+    shape = getattr(mcmc, "shape", None)
+    if shape is None or not all(name in BUILTIN for name in shape.effects):
+        return None
+    return _jaxcache.exported(name, make or (lambda: fn), args, shape, mcmc.cache_folder)
 
 
 def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True):
@@ -926,24 +962,22 @@ def _sequential_loop(mcmc, fields, buffer, data):
     return loops[key][0]
 
 
-def _loop_program(mcmc, step, state, data):
-    """The sampler's compiled loop: a saved ``jax.export`` where one can be kept (_jaxcache.exported), else a jit.
+def _loop_program(mcmc, start_args, state):
+    """The sampler's compiled loop (:func:`_warmup_and_draws`), saved as its start is.
 
-    The saved program is keyed by the case shape; a user's effect file is
-    traced into it but is not part of the package, so shapes with one are
-    jitted in every process instead.
+    Tracing it needs an initialised kernel's transition and constraining map:
+    those of the start's trace, or of an abstract trace of the start
+    (``jax.eval_shape``) where the start was loaded from a file.
     """
-    from .effects import BUILTIN
+    def make():
+        if getattr(mcmc, "started_kernel", None) is None:
+            jax.eval_shape(functools.partial(_chain_start, mcmc), *start_args)
+        kernel = mcmc.started_kernel
+        return functools.partial(_warmup_and_draws, kernel._sample_fn, kernel.postprocess_fn, mcmc.num_warmup,
+                                 mcmc.num_samples)
 
-    fn = functools.partial(_warmup_and_draws, step, mcmc.sampler.postprocess_fn, mcmc.num_warmup, mcmc.num_samples)
-    shape = getattr(mcmc, "shape", None)
-    program = None
-    if shape is not None and all(name in BUILTIN for name in shape.effects):
-        # The result's structure without tracing the loop: the constrained draws' (one model evaluation).
-        z = jax.eval_shape(jax.vmap(mcmc.sampler.postprocess_fn((data,), {})), state.z)
-        out_tree = jax.tree.structure(((z,) + tuple(getattr(state, f) for f in SAMPLE_FIELDS[1:]), state))
-        program = _jaxcache.exported("nuts-loop", fn, (state, data), out_tree, shape, mcmc.cache_folder)
-    return program or jax.jit(fn)
+    args = (state, start_args[1])
+    return _exported(mcmc, "nuts-loop", None, args, make) or jax.jit(make())
 
 
 def _warmup_and_draws(step, postprocess_fn, num_warmup, num_samples, state, data):
@@ -1266,15 +1300,12 @@ def to_datatree(mcmc, case, components):
     responsibility, then the evidence around that group's prediction; the
     log likelihood is the pointwise one under that drawn group.
     """
-    import arviz as az
     import xarray as xr
 
     s = case.sampler
     names = evidence_labels(case)
     post = mcmc.get_samples(group_by_chain=True)
-    # No dims to infer: the model has no plates, so arviz's inference (it traces the model: 1.1 s of a
-    # first case in a process) names every dimension as it does without it (checked equal).
-    dt = az.from_numpyro(mcmc, dims={}, pred_dims={})
+    dt = _posterior_tree(mcmc)
     # Per-group internals stay out of the posterior group; what they say is
     # carried by the predictive and log-likelihood groups built below.
     internal = [k for k in ("pred", "log_lik", "group_log_weight") if k in dt["posterior"]]
@@ -1296,6 +1327,36 @@ def to_datatree(mcmc, case, components):
     dt["posterior"]["group"] = xr.DataArray(group, dims=("chain", "draw"),
                                             attrs={"names": ",".join(c.name for c in components)})
     return dt
+
+
+def _posterior_tree(mcmc):
+    """The posterior and sample-stats groups as arviz's ``from_numpyro`` builds them, without running the model.
+
+    ``from_numpyro`` traces the model eagerly, op by op, to find its observed
+    sites, and infers dims by tracing it again (1-2 s of a first case in a
+    process, issue 12); the model has no plates and :func:`to_datatree`
+    writes its own observed data, so neither is needed. Same names, dims and
+    values as ``from_numpyro`` (tests/test_reconstruct.py).
+    """
+    import numpyro
+    from arviz_base import dict_to_dataset
+    from xarray import DataTree
+
+    def dataset(data):
+        return dict_to_dataset(data, inference_library=numpyro, dims={})
+
+    stats = {}
+    renamed = {"potential_energy": "lp", "adapt_state.step_size": "step_size", "num_steps": "n_steps",
+               "accept_prob": "acceptance_rate"}  # arviz_base.io_numpyro's names
+    for field, value in jax.device_get(mcmc.get_extra_fields(group_by_chain=True)).items():
+        if isinstance(value, dict | tuple):
+            continue
+        stats[renamed.get(field, field)] = -value if field == "potential_energy" else value.copy()
+        if field == "num_steps":
+            stats["tree_depth"] = np.log2(value).astype(int) + 1
+            stats["reached_max_tree_depth"] = stats["tree_depth"] >= mcmc.sampler._max_tree_depth
+    return DataTree.from_dict({"posterior": dataset(jax.device_get(mcmc.get_samples(group_by_chain=True))),
+                               "sample_stats": dataset(stats)})
 
 
 def evidence_labels(case):
