@@ -28,8 +28,9 @@ t_import = time.perf_counter() - t0
 case = load_case(%r)
 comps = inference.prior_components(load_priors(), case.collision)
 mcmc = inference.build_mcmc(case, comps, progress=False)
-t0 = time.perf_counter(); inference.run_nuts(case, comps, mcmc=mcmc); first = time.perf_counter() - t0
-t0 = time.perf_counter(); inference.run_nuts(case, comps, mcmc=mcmc); again = time.perf_counter() - t0
+import jax  # run_nuts returns while the draws are computed (JAX's async dispatch): wait for them
+t0 = time.perf_counter(); jax.block_until_ready(inference.run_nuts(case, comps, mcmc=mcmc)._states); first = time.perf_counter() - t0
+t0 = time.perf_counter(); jax.block_until_ready(inference.run_nuts(case, comps, mcmc=mcmc)._states); again = time.perf_counter() - t0
 draws = mcmc.get_samples(group_by_chain=True)["speed_pickup"]
 ess = float(az.ess(az.convert_to_dataset({"v": draws}))["v"])
 div = int(mcmc.get_extra_fields()["diverging"].sum())

@@ -173,6 +173,37 @@ def test_figures_are_real_pngs(written, name):
     assert (pixels < 128).mean() > 0.005  # some ink: axes, labels, data
 
 
+def test_figures_drawn_by_the_helper_process_are_the_same_files(written, rec, tmp_path):
+    """The CLI's helper process draws HELPER_FIGURES while this one draws the rest (issue 12): the same bytes as
+    drawn here alone (the module's files); a helper shut down or dead is replaced by drawing here."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    helper = report.figure_helper()
+    assert helper is not None
+    try:
+        files = report.make_figures(rec, tmp_path, helper=helper)
+        assert set(files) == set(report.FIGURES) and set(report.HELPER_FIGURES) <= set(files)
+        for name, path in files.items():
+            assert path.read_bytes() == written[1][name].read_bytes(), name
+        helper.shutdown()
+        (tmp_path / "shut").mkdir()
+        files = report.make_figures(rec, tmp_path / "shut", helper=helper)  # shut down: submit raises
+        assert all(files[n].read_bytes() == written[1][n].read_bytes() for n in report.HELPER_FIGURES)
+    finally:
+        helper.shutdown()
+
+    class Died:  # a helper process that died with the figures sent to it
+        def submit(self, *args, **kwargs):
+            future = Future()
+            future.set_exception(BrokenProcessPool("the helper process died"))
+            return future
+
+    (tmp_path / "died").mkdir()
+    files = report.make_figures(rec, tmp_path / "died", helper=Died())
+    assert all(files[n].read_bytes() == written[1][n].read_bytes() for n in report.FIGURES)
+
+
 def test_unreliable_result_says_so(rec, resolved, tmp_path, reuse_figures):
     files = report.write_outputs(forged(rec, problems=["forged problem: R-hat 1.5"], trustworthy=False),
                                  tmp_path, resolved_case=resolved, command=COMMAND)

@@ -155,13 +155,19 @@ def _reconstruct(args):
         import numpyro
 
         numpyro.set_host_device_count(case.sampler.chains)
-    from .reconstruct import reconstruct
-    from .report import write_outputs
+    from .report import figure_helper, write_outputs
 
-    rec = reconstruct(case, progress=not args.no_progress)
-    print(format_summary(rec.summary))
-    out = Path(args.out or f"out/{Path(args.case).stem}")
-    files = write_outputs(rec, out, resolved_case=resolve(case), command=shlex.join(sys.argv))
+    helper = figure_helper()  # its imports run while this process samples (issue 12)
+    try:
+        from .reconstruct import reconstruct
+
+        rec = reconstruct(case, progress=not args.no_progress)
+        print(format_summary(rec.summary))
+        out = Path(args.out or f"out/{Path(args.case).stem}")
+        files = write_outputs(rec, out, resolved_case=resolve(case), command=shlex.join(sys.argv), helper=helper)
+    finally:
+        if helper is not None:
+            helper.shutdown(cancel_futures=True)
     print(f"\nWrote {len(files)} files to {out}/: " + ", ".join(sorted(Path(p).name for p in files.values())))
     if not rec.trustworthy and not args.allow_unreliable:
         print("\nexit status 1: the result is unreliable (pass --allow-unreliable to exit 0)", file=sys.stderr)

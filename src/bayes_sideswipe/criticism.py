@@ -38,7 +38,9 @@ class Diagnostics:
 
 def diagnostics(dt, var_names):
     """Compute the convergence diagnostics of ``var_names`` and the gate's verdict."""
-    import arviz as az
+    # arviz's statistics package alone (what arviz re-exports as az.rhat, az.ess, az.bfmi): importing arviz
+    # itself also imports its plotting package, 0.5 s of a reconstruction's wall time (issue 12).
+    import arviz_stats as az
 
     post = dt["posterior"].to_dataset()[list(var_names)]
     rhat = {v: float(az.rhat(post[v])) for v in var_names}

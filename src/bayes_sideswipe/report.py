@@ -89,7 +89,7 @@ _PARAM_DISPLAY = {
 # public
 
 
-def write_outputs(rec, outdir, *, resolved_case, command, reference=None, reference_label="reference"):
+def write_outputs(rec, outdir, *, resolved_case, command, reference=None, reference_label="reference", helper=None):
     """Write the posterior, the resolved case, the summary, the figures and the PDF report.
 
     **Arguments:**
@@ -107,6 +107,7 @@ def write_outputs(rec, outdir, *, resolved_case, command, reference=None, refere
       values (e.g. a published reconstruction) to mark on ``speeds.png`` and
       print beside the posterior; nothing is ever looked up by case name.
     - ``reference_label``: what the reference values are called ("paper", ...).
+    - ``helper``: a :func:`figure_helper` to draw some figures in parallel (optional; the files are the same).
 
     **Returns** ``{name: Path}`` of every file written (``posterior``,
     ``resolved_case``, ``summary``, ``report``, ``report_source``,
@@ -136,7 +137,7 @@ def write_outputs(rec, outdir, *, resolved_case, command, reference=None, refere
         _write_resolved_case(resolved_case, staged["resolved_case"], prov)
         staged["summary"].write_text(json.dumps(jsonable(rec.summary), indent=2, allow_nan=False) + "\n",
                                      encoding="utf-8")
-        make_figures(rec, staging, reference=reference, reference_label=reference_label)
+        make_figures(rec, staging, reference=reference, reference_label=reference_label, helper=helper)
         data = report_data(rec, resolved_case=resolved_case, prov=prov, reference=reference,
                            reference_label=reference_label, figures={f: names[f] for f in _figures(rec)})
         staged["report_data"].write_text(json.dumps(data, indent=1, ensure_ascii=False, allow_nan=False),
@@ -293,15 +294,66 @@ def _figures(rec):
     return FIGURES + (("scene",) if drag_sites(rec.case) else ())
 
 
-def make_figures(rec, folder, *, reference=None, reference_label="reference"):
-    """Write the PNG figures into ``folder`` (:func:`_figures`); returns ``{name: Path}``."""
+def make_figures(rec, folder, *, reference=None, reference_label="reference", helper=None):
+    """Write the PNG figures into ``folder`` (:func:`_figures`); returns ``{name: Path}``.
+
+    ``helper``: a :func:`figure_helper`, which draws :data:`HELPER_FIGURES`
+    while this process draws the others (the same files, byte for byte); a
+    figure it fails to deliver is drawn here.
+    """
     folder = Path(folder)
-    out = {}
-    for name, make in figure_makers(rec, reference=reference, reference_label=reference_label).items():
-        fig = make()
-        out[name] = folder / f"{name}.png"
-        fig.savefig(out[name], **PNG_OPTIONS)
+    out = {name: folder / f"{name}.png" for name in _figures(rec)}
+    sent = {}
+    if helper is not None:
+        for name in (n for n in HELPER_FIGURES if n in out):
+            try:
+                sent[name] = helper.submit(_draw_figure, rec, name, out[name], reference, reference_label)
+            except Exception:  # a broken or shut-down helper (or rec not picklable): drawn here instead
+                break
+    for name in out:
+        if name not in sent:
+            _draw_figure(rec, name, out[name], reference, reference_label)
+    for name, future in sent.items():
+        try:
+            future.result()
+        except Exception:  # the helper died or could not take rec: this process draws it (and raises a real error)
+            _draw_figure(rec, name, out[name], reference, reference_label)
     return out
+
+
+def _draw_figure(rec, name, path, reference, reference_label):
+    fig = figure_makers(rec, reference=reference, reference_label=reference_label)[name]()
+    fig.savefig(path, **PNG_OPTIONS)
+
+
+HELPER_FIGURES = ("rank", "speeds")
+"""What a :func:`figure_helper` draws: about half the drawing time of the pickup case (rank 1.3 s, speeds 0.5 s
+of 3.6 s: matplotlib's text layout and rendering run under the GIL, so threads would not overlap)."""
+
+
+def figure_helper():
+    """One helper process (spawned, so no fork of a process running JAX's threads) that draws figures for
+    :func:`make_figures`; it imports what it needs as soon as it starts, so a caller that starts it before the
+    reconstruction has it ready when the report is written (issue 12). None if no process can be started.
+    The caller shuts it down (``helper.shutdown()``)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        helper = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                     initializer=_helper_imports)
+        helper.submit(int)  # start the process now, not at the first figure
+    except Exception:  # e.g. no process may be spawned here: the figures are drawn in this process
+        return None
+    return helper
+
+
+def _helper_imports():
+    import importlib
+
+    # The figures' matplotlib, and what unpickling a Reconstruction imports (JAX, numpyro, arviz).
+    for module in ("matplotlib.backends.backend_agg", "matplotlib.figure", f"{__package__}.reconstruct"):
+        importlib.import_module(module)
 
 
 def figure_makers(rec, *, reference=None, reference_label="reference"):
