@@ -101,6 +101,49 @@ def test_one_compiled_loop_gives_numpyros_draws_for_every_chain_and_phase(jit_mo
     assert loop._cache_size() == 1  # traced once: trip count, start and thinning are arguments
 
 
+def test_the_compiled_chain_start_is_numpyros_start_traced_once():
+    """run_sequential_loop(compiled_start=True), check's chains since session 27 (issue 12): every chain's start is
+    numpyro's kernel init (the eager one, MCMC.run's) to rounding, from one traced program for all chains and both
+    phases; the sampler's kernel is never initialised eagerly; the same keys give the same draws in a fresh
+    sampler (a run's numbers do not depend on the process's history)."""
+    import jax
+    import numpyro
+    import numpyro.distributions as dist
+    from numpyro.infer import MCMC, NUTS
+
+    def toy(data):
+        with numpyro.plate("tests", 4):
+            x = numpyro.sample("x", dist.Normal(0.0, 1.0))
+        s = numpyro.sample("s", dist.HalfNormal(1.0))
+        numpyro.sample("obs", dist.Normal(x, s), obs=data["y"])
+
+    data = {"y": jnp.array([0.3, -1.2, 0.8, 2.0])}
+
+    def sampler():
+        return MCMC(NUTS(toy, dense_mass=[("x", "s")]), num_warmup=20, num_samples=30, num_chains=2,
+                    chain_method="sequential", progress_bar=False, jit_model_args=True)
+
+    key, pilot_key = jax.random.split(jax.random.PRNGKey(0))
+    runs = []
+    for mcmc in (sampler(), sampler()):
+        for warmup in (True, False):
+            mcmc.post_warmup_state = None
+            inference.run_sequential_loop(mcmc, pilot_key if warmup else key, data, warmup=warmup,
+                                          show_progress=False, compiled_start=True)
+        runs.append({k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()})
+        assert mcmc.sampler._init_fn is None  # numpyro's eager init never ran on the sampler's kernel
+        (program,) = mcmc.start_programs.values()
+        assert program._cache_size() == 1  # one trace: both chains, both phases
+    for k in runs[0]:
+        np.testing.assert_array_equal(runs[0][k], runs[1][k], err_msg=k)
+    for chain_key in jax.random.split(key, 2):  # the keys run_sequential_loop gives its two chains
+        eager = sampler().sampler.init(chain_key, 20, None, model_args=(data,), model_kwargs={})
+        compiled = inference._compiled_chain_start(mcmc, chain_key, data, None)
+        assert jax.tree.structure(compiled) == jax.tree.structure(eager)
+        for a, b in zip(jax.tree.leaves(compiled), jax.tree.leaves(eager)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+
+
 def test_checks_sampler_has_no_bar_loop():
     """check's chains run without numpyro's bar in every environment (numpyro drops it where CI or
     PYTEST_XDIST_WORKER is set, so with it the CLI's and the tests' code paths differed)."""

@@ -858,11 +858,12 @@ def run_nuts(mcmc, data, effects, settings, progress=False, extra_fields=("diver
         mcmc.sampler._inverse_mass_matrix = mass
         key, pilot_key = jax.random.split(jax.random.PRNGKey(settings.seed))
         if _uses_pilot(effects):  # the sampler was built without mass adaptation (_sampler)
-            run_sequential_loop(mcmc, pilot_key, data, init, warmup=True, show_progress=progress)
+            run_sequential_loop(mcmc, pilot_key, data, init, warmup=True, show_progress=progress, compiled_start=True)
             mcmc.sampler._inverse_mass_matrix = _pilot_mass(_unconstrained(mcmc, data), mass)
             init = mcmc.post_warmup_state.z
             mcmc.post_warmup_state = None  # warm up again: the step size for the new mass
-        run_sequential_loop(mcmc, key, data, init, extra_fields=extra_fields, show_progress=progress)
+        run_sequential_loop(mcmc, key, data, init, extra_fields=extra_fields, show_progress=progress,
+                            compiled_start=True)
 
 
 def _unconstrained(mcmc, data):

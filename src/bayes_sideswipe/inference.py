@@ -866,12 +866,13 @@ def _exported(mcmc, name, fn, args, make=None):
     from .effects import BUILTIN
 
     shape = getattr(mcmc, "shape", None)
-    if shape is None or not all(name in BUILTIN for name in shape.effects):
+    if shape is None or not all(effect in BUILTIN for effect in shape.effects):
         return None
     return _jaxcache.exported(name, make or (lambda: fn), args, shape, mcmc.cache_folder)
 
 
-def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True):
+def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True,
+                        compiled_start=False):
     """``mcmc.run(rng_key, data, init_params=...)`` for chains run one after another, with one compiled loop per sampler.
 
     ``warmup=True``: ``mcmc.warmup(..., collect_warmup=True)`` instead (a
@@ -887,6 +888,14 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
     keys, kernel init, transitions, collection and thinning, so the draws are
     its loop's bit for bit (tests/test_check_sampler.py); results are stored
     where ``MCMC.run`` stores them (see :func:`run_compiled_loop`).
+
+    ``compiled_start=True`` (``check``): each chain starts from numpyro's
+    kernel init traced into one program per sampler (:func:`_start_program`),
+    not eagerly: an eager start traced the model and its gradient inside
+    numpyro's search loop at every chain (12 starts, about half of a warm
+    ``check`` of the IIHS tests). The start agrees with the eager one to
+    rounding, so the chains are other draws of the same posterior. The
+    hierarchical fit keeps the eager start: its shipped priors pin its bits.
     """
     from numpyro.util import is_prng_key
 
@@ -905,8 +914,11 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
     with _progress_lines(mcmc, show_progress, lines=True, what=what):
         for c in range(chains):
             pick = (lambda x: x[c]) if chains > 1 else (lambda x: x)
-            state = kernel.init(pick(keys), mcmc.num_warmup, None if init_params is None else jax.tree.map(pick, init_params),
-                                model_args=(data,), model_kwargs={})
+            chain_init = None if init_params is None else jax.tree.map(pick, init_params)
+            if compiled_start:
+                state = _compiled_chain_start(mcmc, pick(keys), data, chain_init)
+            else:
+                state = kernel.init(pick(keys), mcmc.num_warmup, chain_init, model_args=(data,), model_kwargs={})
             collected, last = loop(state, data, upper, start, thin)
             runs.append((jax.tree.map(lambda x: x[:size], collected), last))
     if chains > 1:  # as numpyro's _laxmap
@@ -916,6 +928,19 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
     mcmc._states, mcmc._states_flat, mcmc._last_state = dict(zip(fields, states)), None, last
     if warmup:
         mcmc.post_warmup_state = last
+
+
+def _compiled_chain_start(mcmc, key, data, init_params):
+    """One chain's start by :func:`_start_program`; the sampler's own kernel, never initialised eagerly, takes
+    the traced init's transition and constraining map for numpyro's loop functions (read when the loop is traced)."""
+    args = (key, data, init_params, mcmc.sampler._inverse_mass_matrix)
+    state = _start_program(mcmc, args)(*args)
+    kernel = mcmc.sampler
+    if kernel._sample_fn is None:
+        if getattr(mcmc, "started_kernel", None) is None:  # the start came from a saved program: trace it abstractly
+            jax.eval_shape(functools.partial(_chain_start, mcmc), *args)
+        kernel._sample_fn, kernel._postprocess_fn = mcmc.started_kernel._sample_fn, mcmc.started_kernel._postprocess_fn
+    return state
 
 
 def _sequential_loop(mcmc, fields, buffer, data):
