@@ -181,9 +181,12 @@ def test_figures_drawn_by_the_helper_process_are_the_same_files(written, rec, tm
 
     helper = report.figure_helper()
     assert helper is not None
+    sent, submit = [], helper.submit
+    helper.submit = lambda *args, **kwargs: sent.append(submit(*args, **kwargs)) or sent[-1]
     try:
         files = report.make_figures(rec, tmp_path, helper=helper)
         assert set(files) == set(report.FIGURES) and set(report.HELPER_FIGURES) <= set(files)
+        assert len(sent) == len(report.HELPER_FIGURES) and all(f.exception() is None for f in sent)  # drawn there
         for name, path in files.items():
             assert path.read_bytes() == written[1][name].read_bytes(), name
         helper.shutdown()

@@ -839,8 +839,8 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
 
 
 def _chain_start(mcmc, keys, data, init_params, inverse_mass_matrix):
-    """numpyro's vectorized kernel init (``MCMC.run``'s) on a copy of the kernel, which keeps the init's
-    functions (the vectorized transition, the constraining map) as ``mcmc.started_kernel``."""
+    """numpyro's kernel init (``MCMC.run``'s; over the chains for a key per chain, else one chain's) on a copy of
+    the kernel, which keeps the init's functions (the transition, the constraining map) as ``mcmc.started_kernel``."""
     import copy
 
     kernel = copy.copy(mcmc.sampler)  # init sets attributes: the shared kernel stays as built
