@@ -824,11 +824,7 @@ def run_compiled_loop(mcmc, rng_key, data, init_params=None, *, show_progress=Tr
         init_params = jax.tree.map(lambda x: jax.lax.convert_element_type(x, jnp.result_type(x)), init_params)
         args = (jax.random.split(rng_key, mcmc.num_chains), data, init_params,  # keys as MCMC.run's
                 mcmc.sampler._inverse_mass_matrix)  # a Laplace-started case's, else None
-        state = _start_program(mcmc, args)(*args)
-        bad = ~np.isfinite(np.asarray(state.potential_energy))
-        if bad.any():  # numpyro's eager start raises here; traced, it returns its last try
-            raise RuntimeError(f"no valid start for chain(s) {np.flatnonzero(bad).tolist()}: the log density is not "
-                               "finite at any of numpyro's tries; check the case's priors and evidence")
+        state = _checked_start(mcmc, args, range(mcmc.num_chains))
         if getattr(mcmc, "compiled_loop", None) is None:
             mcmc.compiled_loop = _loop_program(mcmc, args, state)
         states, last = mcmc.compiled_loop(state, data)
@@ -856,11 +852,30 @@ def _start_program(mcmc, args):
     key = jax.tree.structure(args)
     if key not in programs:
         fn = functools.partial(_chain_start, mcmc)
-        programs[key] = _exported(mcmc, "nuts-start", fn, args) or jax.jit(fn)
+        programs[key] = _exported(mcmc, "nuts-start", lambda: fn, args) or jax.jit(fn)
     return programs[key]
 
 
-def _exported(mcmc, name, fn, args, make=None):
+def _checked_start(mcmc, args, chains):
+    """The states :func:`_start_program` gives for ``args`` (the chains numbered ``chains``), refused where one
+    has no finite log density: numpyro's eager start raises there; traced, it returns its last try."""
+    state = _start_program(mcmc, args)(*args)
+    bad = ~np.isfinite(np.atleast_1d(np.asarray(state.potential_energy)))
+    if bad.any():
+        raise RuntimeError(f"no valid start for chain(s) {[list(chains)[i] for i in np.flatnonzero(bad)]}: the log "
+                           "density is not finite at any of numpyro's tries; check the case's priors and evidence")
+    return state
+
+
+def _started_kernel(mcmc, start_args):
+    """The kernel of the start's trace (its transition and constraining map), traced abstractly
+    (``jax.eval_shape``) where the start was loaded from a saved program."""
+    if getattr(mcmc, "started_kernel", None) is None:
+        jax.eval_shape(functools.partial(_chain_start, mcmc), *start_args)
+    return mcmc.started_kernel
+
+
+def _exported(mcmc, name, make, args):
     """``_jaxcache.exported`` for a build_mcmc sampler's shape; None where a user's effect file is traced into it
     (not part of the package, so not in the saved program's key): then the caller jits in every process."""
     from .effects import BUILTIN
@@ -868,7 +883,7 @@ def _exported(mcmc, name, fn, args, make=None):
     shape = getattr(mcmc, "shape", None)
     if shape is None or not all(effect in BUILTIN for effect in shape.effects):
         return None
-    return _jaxcache.exported(name, make or (lambda: fn), args, shape, mcmc.cache_folder)
+    return _jaxcache.exported(name, make, args, shape, mcmc.cache_folder)
 
 
 def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True,
@@ -916,7 +931,7 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
             pick = (lambda x: x[c]) if chains > 1 else (lambda x: x)
             chain_init = None if init_params is None else jax.tree.map(pick, init_params)
             if compiled_start:
-                state = _compiled_chain_start(mcmc, pick(keys), data, chain_init)
+                state = _compiled_chain_start(mcmc, pick(keys), data, chain_init, chain=c)
             else:
                 state = kernel.init(pick(keys), mcmc.num_warmup, chain_init, model_args=(data,), model_kwargs={})
             collected, last = loop(state, data, upper, start, thin)
@@ -930,16 +945,15 @@ def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, 
         mcmc.post_warmup_state = last
 
 
-def _compiled_chain_start(mcmc, key, data, init_params):
-    """One chain's start by :func:`_start_program`; the sampler's own kernel, never initialised eagerly, takes
+def _compiled_chain_start(mcmc, key, data, init_params, chain=0):
+    """One chain's start by :func:`_checked_start`; the sampler's own kernel, never initialised eagerly, takes
     the traced init's transition and constraining map for numpyro's loop functions (read when the loop is traced)."""
     args = (key, data, init_params, mcmc.sampler._inverse_mass_matrix)
-    state = _start_program(mcmc, args)(*args)
+    state = _checked_start(mcmc, args, [chain])
     kernel = mcmc.sampler
     if kernel._sample_fn is None:
-        if getattr(mcmc, "started_kernel", None) is None:  # the start came from a saved program: trace it abstractly
-            jax.eval_shape(functools.partial(_chain_start, mcmc), *args)
-        kernel._sample_fn, kernel._postprocess_fn = mcmc.started_kernel._sample_fn, mcmc.started_kernel._postprocess_fn
+        started = _started_kernel(mcmc, args)
+        kernel._sample_fn, kernel._postprocess_fn = started._sample_fn, started._postprocess_fn
     return state
 
 
@@ -995,14 +1009,12 @@ def _loop_program(mcmc, start_args, state):
     (``jax.eval_shape``) where the start was loaded from a file.
     """
     def make():
-        if getattr(mcmc, "started_kernel", None) is None:
-            jax.eval_shape(functools.partial(_chain_start, mcmc), *start_args)
-        kernel = mcmc.started_kernel
+        kernel = _started_kernel(mcmc, start_args)
         return functools.partial(_warmup_and_draws, kernel._sample_fn, kernel.postprocess_fn, mcmc.num_warmup,
                                  mcmc.num_samples)
 
     args = (state, start_args[1])
-    return _exported(mcmc, "nuts-loop", None, args, make) or jax.jit(make())
+    return _exported(mcmc, "nuts-loop", make, args) or jax.jit(make())
 
 
 def _warmup_and_draws(step, postprocess_fn, num_warmup, num_samples, state, data):
