@@ -46,3 +46,26 @@ def test_a_jobs_check_options_reach_its_settings():
     assert (settings.population, settings.e_prior, settings.channels, settings.discrepancy) == \
         ("fixed", "weak", "student", "group")
     assert "discrepancy" in sweep.COLUMNS and sweep.COLUMNS.index("discrepancy") < sweep.COLUMNS.index("flagged")
+
+
+def test_the_truths_pit_is_uniform_for_calibrated_posteriors_and_piles_at_the_ends_for_narrow_ones():
+    """sweep.truth_pit / calibration_lines: posteriors N(truth + s eps, s^2) give uniform PITs (about 10 %
+    outside [0.05, 0.95]); the same posteriors with half the width pile the PITs at 0 and 1 (about 41 %
+    outside, a KS p-value near 0)."""
+    rng = np.random.default_rng(5)
+    rows = {"calibrated": [], "narrow": []}
+    for i in range(300):
+        centre = 0.35 + 0.04 * rng.standard_normal()
+        for label, width in (("calibrated", 0.04), ("narrow", 0.02)):
+            draws = centre + width * rng.standard_normal(4000)
+            pit = sweep.truth_pit({"marker_offset.dx": draws}, "marker_offset", {"dx": 0.35})
+            rows[label].append({"effect": label, "size": 1.0, "pit": sweep.format_pit(pit)})
+    assert sweep.parse_pit(sweep.format_pit({"dx": 0.25, "dy": 0.5})) == {"dx": 0.25, "dy": 0.5}
+    assert sweep.parse_pit("") == {}
+    outside = {k: np.mean([not 0.05 <= sweep.parse_pit(r["pit"])["dx"] <= 0.95 for r in v]) for k, v in rows.items()}
+    assert outside["calibrated"] == pytest.approx(0.10, abs=0.05)  # binomial sd 0.017
+    assert outside["narrow"] == pytest.approx(0.41, abs=0.08)
+    lines = sweep.calibration_lines(rows["calibrated"] + rows["narrow"] + [{"effect": "none", "size": 1.0, "pit": ""}])
+    assert len(lines) == 2  # the control has no kept size: no line
+    ks = {line.split()[0]: float(line.rsplit("KS p ", 1)[1]) for line in lines}
+    assert ks["calibrated"] > 0.01 and ks["narrow"] < 1e-6

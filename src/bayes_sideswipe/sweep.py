@@ -33,11 +33,11 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
 COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "discrepancy",
            "flagged", "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok",
-           "reason", "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "seconds")
+           "reason", "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "pit", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line;
 # "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth.
-SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes"))
+SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes", "pit"))
 REGION = 0.9  # the posterior region of cover90_region (see region_covers)
 
 
@@ -124,6 +124,7 @@ def sweep_task(job):
                                                               truth_params)),
                 "sizes": "; ".join(f"{k.split('.')[1]} {v['median']:.4g} [{v['eti90'][0]:.4g}, {v['eti90'][1]:.4g}]"
                                    for k, v in step["effect_sizes"].items()),
+                "pit": format_pit(truth_pit(rep["_fits"]["final"].samples, job.effect, truth_params) if kept else {}),
                 "seconds": time.perf_counter() - t0}
 
 
@@ -146,6 +147,44 @@ def region_covers(samples, effect, truth_params, level=REGION):
         return np.einsum("ni,ij,nj->n", z, prec, z)
 
     return bool(np.mean(dist2(x) < dist2(np.asarray([truth_params[k] for k in names]))[0]) < level)
+
+
+def truth_pit(samples, effect, truth_params):
+    """Each parameter's posterior probability of lying below its true value (the truth's PIT).
+
+    Across databases these are uniform on (0, 1) when the posterior is calibrated, whatever its shape, so
+    they test calibration with more power than one coverage count: a central 90 % interval covers exactly
+    when the PIT is in [0.05, 0.95], and PITs piled near 0 and 1 mean intervals too narrow, one side
+    alone a biased size.
+    """
+    return {k: float(np.mean(np.ravel(samples[f"{effect}.{k}"]) < v)) for k, v in truth_params.items()}
+
+
+def format_pit(pit):
+    return "; ".join(f"{k} {v:.4f}" for k, v in pit.items())
+
+
+def parse_pit(text):
+    """:func:`format_pit`'s text back to a dict (a CSV row's ``pit``; empty when the effect was not kept)."""
+    return {k: float(v) for k, v in (item.split() for item in str(text or "").split(";") if item.strip())}
+
+
+def calibration_lines(rows):
+    """Per (effect, size, parameter) with kept fits: how many PITs, the share in each fifth of (0, 1), the
+    share outside [0.05, 0.95] (a 90 % interval's misses; 0.10 if calibrated) and a Kolmogorov-Smirnov
+    p-value against the uniform (text; nothing for controls)."""
+    from scipy import stats
+
+    lines = []
+    for key in dict.fromkeys((r["effect"], r["size"]) for r in rows):
+        pits = [parse_pit(r.get("pit")) for r in rows if (r["effect"], r["size"]) == key]
+        for name in dict.fromkeys(k for p in pits for k in p):
+            u = np.asarray([p[name] for p in pits if name in p])
+            fifths = np.histogram(u, bins=5, range=(0, 1))[0] / len(u)
+            lines.append(f"{key[0]:<16}{key[1]:>6.2f} {name:<5} n {len(u):>3}, PIT by fifths "
+                         f"{' '.join(f'{f:.2f}' for f in fifths)}, outside [0.05, 0.95] "
+                         f"{np.mean((u < 0.05) | (u > 0.95)):.2f}, KS p {stats.kstest(u, 'uniform').pvalue:.2f}")
+    return lines
 
 
 def run_sweep(job_list, ex, *, on_result=None):
@@ -241,6 +280,10 @@ def run_cli(args):
     with executor(args.workers, args.scheduler) as ex:
         rows = run_sweep(job_list, ex, on_result=on_result)
         print(summary_table(rows))
+        calibration = calibration_lines(rows)
+        if calibration:
+            print("Calibration of the kept sizes (the truth's PIT under each posterior; uniform if calibrated):")
+            print("\n".join(calibration))
         print(f"{len(rows)} databases in {time.perf_counter() - t0:.0f} s ({ex.description})")
     if args.out:
         write_text_atomic(args.out, rows_csv(rows, timings=True))
