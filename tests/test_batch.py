@@ -177,6 +177,9 @@ def test_sweep_serial_and_on_dask_give_the_same_rows(cluster, tmp_path, capsys):
         np.testing.assert_allclose([a[k] for k in floats], [b[k] for k in floats], rtol=1e-10)
     assert serial[0]["flagged"] and serial[0]["rmse_after"] < serial[0]["rmse_before"]  # a real check ran
     assert serial[0]["tried"] == "tire_impulse" and serial[0]["elpd_diff_se"] > 0
+    pit = sweep.parse_pit(serial[0]["pit"])  # the truth's PIT under the kept fit; none when not kept
+    assert (list(pit), all(0 <= p <= 1 for p in pit.values())) == ((["tau"], True) if serial[0]["kept"] else ([], True))
+    assert isinstance(serial[0]["recommend"], str)
     summary = sweep.summary_table(serial)
     assert summary.splitlines()[1].split()[:3] == ["tire_impulse", "1.00", "1"]
     with pytest.raises(Exception, match="unknown effect 'tyre'"):

@@ -33,11 +33,11 @@ MODERATE = {"tire_impulse": {"tau": 1.0}, "contact_moment": {"lam": 0.1},
 BUILT_IN = ("tire_impulse", "contact_moment", "marker_offset")
 COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population", "e_prior", "channels", "discrepancy",
            "flagged", "first", "kept", "named", "cover90", "any_kept", "rmse_before", "rmse_after", "diagnostics_ok",
-           "reason", "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "pit", "seconds")
+           "reason", "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "pit", "recommend", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line;
 # "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth.
-SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes", "pit"))
+SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes", "pit", "recommend"))
 REGION = 0.9  # the posterior region of cover90_region (see region_covers)
 
 
@@ -125,6 +125,8 @@ def sweep_task(job):
                 "sizes": "; ".join(f"{k.split('.')[1]} {v['median']:.4g} [{v['eti90'][0]:.4g}, {v['eti90'][1]:.4g}]"
                                    for k, v in step["effect_sizes"].items()),
                 "pit": format_pit(truth_pit(rep["_fits"]["final"].samples, job.effect, truth_params) if kept else {}),
+                # The instruments the conclusion says would separate the leading candidates (video-only must-show).
+                "recommend": " and ".join((rep["identifiability"] or {}).get("recommend") or ()),
                 "seconds": time.perf_counter() - t0}
 
 
