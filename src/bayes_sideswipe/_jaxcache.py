@@ -67,7 +67,7 @@ EXPORTED = "exported"
 """Sub-folder of the cache folder holding serialised traced programs (``*.jaxexport``)."""
 
 
-def exported(name, make, args, key, folder):
+def exported(name, make, args, key, folder, *, compiler_options=None):
     """``make()``'s function as a ``jax.export`` of its jit for ``args``' shapes, loaded from ``folder`` if a process
     saved it.
 
@@ -88,7 +88,9 @@ def exported(name, make, args, key, folder):
     install sharing the folder never loads a stale one. Each file is renamed
     into place whole. Returns a function of ``*args``, or None where
     serialisation is unavailable (the ``flatbuffers`` package): then the
-    caller jits the function itself.
+    caller jits the function itself. ``compiler_options``: XLA options for
+    compiling the loaded program (``jax.jit``'s; the persistent cache keys
+    executables by them too).
     """
     import hashlib
     import importlib
@@ -120,7 +122,8 @@ def exported(name, make, args, key, folder):
         program = jax.export.export(jax.jit(flat))(*leaves)
         out_tree = trees[-1]
         _write_whole(path, pickle.dumps((out_tree, bytes(program.serialize()))))
-    return lambda *a: jax.tree.unflatten(out_tree, program.call(*jax.tree.leaves(a)))
+    call = jax.jit(program.call, compiler_options=compiler_options) if compiler_options else program.call
+    return lambda *a: jax.tree.unflatten(out_tree, call(*jax.tree.leaves(a)))
 
 
 def _write_whole(path, data):

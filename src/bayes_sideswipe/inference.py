@@ -846,13 +846,22 @@ def _chain_start(mcmc, keys, data, init_params, inverse_mass_matrix):
     return state
 
 
+START_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+"""XLA options of the chains' start program: it runs once per case, so LLVM's optimisation passes cost more
+than they save (the pickup case's start compiled in 5.7 s instead of 10.9 s and ran in 2 ms instead of 1 ms).
+Its gradients and energies round differently from the optimised program's (1e-14 relative; the positions are
+the same), so the chains are the same in distribution, not in bits; tests/test_reconstruct.py holds the start
+to numpyro's eager one at 1e-9."""
+
+
 def _start_program(mcmc, args):
     """:func:`_chain_start` compiled: one program per sampler and argument structure, saved as the loop is."""
     programs = mcmc.__dict__.setdefault("start_programs", {})
     key = jax.tree.structure(args)
     if key not in programs:
         fn = functools.partial(_chain_start, mcmc)
-        programs[key] = _exported(mcmc, "nuts-start", lambda: fn, args) or jax.jit(fn)
+        programs[key] = (_exported(mcmc, "nuts-start", lambda: fn, args, compiler_options=START_COMPILER_OPTIONS)
+                         or jax.jit(fn, compiler_options=START_COMPILER_OPTIONS))
     return programs[key]
 
 
@@ -875,7 +884,7 @@ def _started_kernel(mcmc, start_args):
     return mcmc.started_kernel
 
 
-def _exported(mcmc, name, make, args):
+def _exported(mcmc, name, make, args, *, compiler_options=None):
     """``_jaxcache.exported`` for a build_mcmc sampler's shape; None where a user's effect file is traced into it
     (not part of the package, so not in the saved program's key): then the caller jits in every process."""
     from .effects import BUILTIN
@@ -883,7 +892,7 @@ def _exported(mcmc, name, make, args):
     shape = getattr(mcmc, "shape", None)
     if shape is None or not all(effect in BUILTIN for effect in shape.effects):
         return None
-    return _jaxcache.exported(name, make, args, shape, mcmc.cache_folder)
+    return _jaxcache.exported(name, make, args, shape, mcmc.cache_folder, compiler_options=compiler_options)
 
 
 def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True,
@@ -1424,6 +1433,7 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     """
     from scipy.optimize import minimize
 
+    enable_compilation_cache()  # also when it runs alone (reconstruct's helper process)
     # Effect parameters and drag factors stay at their fixed values or prior means: the paper's method has none.
     sites = [s for s in unknown_sites(case) if s not in effect_sites(case) + drag_sites(case)]
     c = case.collision
