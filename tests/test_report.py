@@ -207,32 +207,6 @@ def test_figures_drawn_by_the_helper_process_are_the_same_files(written, rec, tm
     assert all(files[n].read_bytes() == written[1][n].read_bytes() for n in report.FIGURES)
 
 
-def test_least_squares_run_by_the_helper_process_gives_the_same_reconstruction(rec, case):
-    """reconstruct(helper=...) runs the least-squares fit in the CLI's helper process while this one samples
-    (issue 12): the same summary as without it; a helper shut down, or dead, is replaced by fitting here."""
-    from concurrent.futures import Future
-
-    from bayes_sideswipe import inference
-    from bayes_sideswipe.reconstruct import _result, _submit, reconstruct
-
-    helper = report.figure_helper()
-    assert helper is not None
-    sent, submit = [], helper.submit
-    helper.submit = lambda *args, **kwargs: sent.append(submit(*args, **kwargs)) or sent[-1]
-    try:
-        again = reconstruct(case, priors=load_priors(version=1), progress=False, prior_draws=1000, helper=helper)
-        assert len(sent) == 1 and sent[0].result() == rec.least_squares  # fitted there, bit for bit
-        assert again.summary == rec.summary
-        helper.shutdown()
-        args = (case,), {"seed": case.sampler.seed}
-        assert _submit(helper, inference.least_squares, *args) is None  # shut down: refused, so fitted here
-    finally:
-        helper.shutdown()
-    died = Future()
-    died.set_exception(RuntimeError("the helper process died"))
-    assert _result(died, lambda *a, **k: "fitted here", *args) == "fitted here"
-
-
 def test_unreliable_result_says_so(rec, resolved, tmp_path, reuse_figures):
     files = report.write_outputs(forged(rec, problems=["forged problem: R-hat 1.5"], trustworthy=False),
                                  tmp_path, resolved_case=resolved, command=COMMAND)

@@ -161,7 +161,7 @@ def _reconstruct(args):
     try:
         from .reconstruct import reconstruct
 
-        rec = reconstruct(case, progress=not args.no_progress, helper=helper)
+        rec = reconstruct(case, progress=not args.no_progress)
         print(format_summary(rec.summary))
         out = Path(args.out or f"out/{Path(args.case).stem}")
         files = write_outputs(rec, out, resolved_case=resolve(case), command=shlex.join(sys.argv), helper=helper)

@@ -1433,7 +1433,6 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     """
     from scipy.optimize import minimize
 
-    enable_compilation_cache()  # also when it runs alone (reconstruct's helper process)
     # Effect parameters and drag factors stay at their fixed values or prior means: the paper's method has none.
     sites = [s for s in unknown_sites(case) if s not in effect_sites(case) + drag_sites(case)]
     c = case.collision

@@ -50,25 +50,6 @@ def sample_prior(case, components, n, seed):
     return {k: v[keep] for k, v in draws.items()}, evidence[keep]
 
 
-def _submit(executor, fn, args, kwargs):
-    """``executor.submit(fn, ...)``, or None where there is no executor or it refuses (shut down, broken)."""
-    try:
-        return None if executor is None else executor.submit(fn, *args, **kwargs)
-    except Exception:
-        return None
-
-
-def _result(future, fn, args, kwargs):
-    """The future's result; ``fn(...)`` here where there is none or it failed (a dead helper; a real error then
-    raises here, with this process's traceback)."""
-    if future is not None:
-        try:
-            return future.result()
-        except Exception:
-            pass
-    return fn(*args, **kwargs)
-
-
 def _interval_summary(x, scale=1.0):
     x = np.asarray(x) * scale
     out = {"median": float(np.median(x))}
@@ -78,16 +59,10 @@ def _interval_summary(x, scale=1.0):
     return out
 
 
-def reconstruct(case, *, priors=None, progress=True, prior_draws=4000, helper=None):
-    """Posterior of the case's unknown speeds, criticised. See the module docstring.
-
-    ``helper``: an executor (:func:`bayes_sideswipe.report.figure_helper`) that runs the least-squares fit
-    while this process samples (issue 12; the same numbers); where it fails, the fit runs here.
-    """
+def reconstruct(case, *, priors=None, progress=True, prior_draws=4000):
+    """Posterior of the case's unknown speeds, criticised. See the module docstring."""
     from .priors import load_priors
 
-    lsq_args = (case,), {"seed": case.sampler.seed}
-    lsq_future = _submit(helper, inference.least_squares, *lsq_args)
     c = case.collision
     priors = priors if priors is not None else load_priors(c.priors_file, c.priors_version)
     components = inference.prior_components(priors, c)
@@ -114,7 +89,7 @@ def reconstruct(case, *, priors=None, progress=True, prior_draws=4000, helper=No
     sensitivity = tuple(s for site in sites if site.startswith("speed_")
                         for s in criticism.power_scaling(post[site], log_prior, log_lik, name=site))
 
-    lsq = _result(lsq_future, inference.least_squares, *lsq_args)
+    lsq = inference.least_squares(case, seed=case.sampler.seed)
     summary = _summary(case, priors, components, diag, prior_checks, post_checks, sensitivity, lsq, post, prior_samples)
     summary["variance_shares"] = _variance_shares(post, sites)
     summary["inputs"] = _inputs(case)

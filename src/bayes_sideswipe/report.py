@@ -333,7 +333,7 @@ of 3.6 s: matplotlib's text layout and rendering run under the GIL, so threads w
 
 def figure_helper():
     """One helper process (spawned, so no fork of a process running JAX's threads) that draws figures for
-    :func:`make_figures` (and runs reconstruct's least squares while the chains run); it imports what it needs as soon as it starts, so a caller that starts it before the
+    :func:`make_figures`; it imports what it needs as soon as it starts, so a caller that starts it before the
     reconstruction has it ready when the report is written (issue 12). None if no process can be started.
     The caller shuts it down (``helper.shutdown()``)."""
     import multiprocessing
