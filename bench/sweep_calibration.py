@@ -41,7 +41,8 @@ def main(paths):
         r["size"] = float(r["size"])
     if approximated:
         print("(PIT approximated from each median and 90 % interval as a Normal posterior: no pit column)")
-    print("\n".join(sweep.calibration_lines(rows)) or "no kept effect sizes recorded (CSVs before session 21 have no sizes column)")
+    lines = sweep.calibration_lines(rows)
+    print("\n".join(lines) if lines else "no kept effect sizes recorded (CSVs before session 21 have no sizes column)")
 
 
 if __name__ == "__main__":

@@ -36,8 +36,10 @@ COLUMNS = ("effect", "size", "seed", "level", "pairs", "nuisance", "population",
            "reason", "tried", "elpd_diff", "elpd_diff_se", "sizes", "cover90_region", "pit", "recommend", "seconds")
 # The columns the summary averages. "tried" (the first confirming fit's effect) and its ELPD-LOO
 # difference +- SE say, without a rerun, how close a kept or rejected fit was to the 2-SE line;
-# "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth.
-SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):] if c not in ("reason", "tried", "sizes", "pit", "recommend"))
+# "sizes" (the tried effect's medians and 90 % intervals) how close an interval came to the truth, "pit"
+# (truth_pit) where in the posterior it fell; "recommend" the instruments the conclusion names.
+SCORED = tuple(c for c in COLUMNS[COLUMNS.index("flagged"):]
+               if c not in ("reason", "tried", "sizes", "pit", "recommend"))
 REGION = 0.9  # the posterior region of cover90_region (see region_covers)
 
 
@@ -163,6 +165,7 @@ def truth_pit(samples, effect, truth_params):
 
 
 def format_pit(pit):
+    """:func:`truth_pit`'s dict as a CSV cell, ``"dx 0.2413; dy 0.6293"``."""
     return "; ".join(f"{k} {v:.4f}" for k, v in pit.items())
 
 
