@@ -848,8 +848,8 @@ def _chain_start(mcmc, keys, data, init_params, inverse_mass_matrix):
 
 START_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
 """XLA options of the chains' start program: it runs once per case, so LLVM's optimisation passes cost more
-than they save (the pickup case's start compiled in 5.7 s instead of 10.9 s and ran in 2 ms instead of 1 ms, beside a sweep).
-Its gradients and energies round differently from the optimised program's (1e-14 relative; the positions are
+than they save (the pickup case's start compiled in 5.7 s instead of 10.9 s and ran in 2 ms instead of 1 ms,
+measured beside a sweep). Its gradients and energies round differently from the optimised program's (1e-14 relative; the positions are
 the same), so the chains are the same in distribution, not in bits; tests/test_reconstruct.py holds the start
 to numpyro's eager one at 1e-9."""
 
