@@ -128,6 +128,32 @@ def test_compiled_loop_draws_what_numpyros_run_draws():
     assert kept and all(post[v].equals(full[v]) for v in kept)
 
 
+def test_least_squares_compiles_once_per_shape():
+    """The paper's least squares (Eq. 7) takes the case's numbers as arguments of one compiled objective per
+    shape (issue 12): a further case of the shape reuses it, its answer does not depend on the case before
+    it, and it is that case's Q: its residuals are its own evidence minus the model at the minimum."""
+    base = load_case("cases/cf11002.yaml")
+    further = dataclasses.replace(base, evidence=tuple(dataclasses.replace(e, value=1.02 * e.value)
+                                                       for e in base.evidence))
+    inference._LSQ.clear()
+    first = inference.least_squares(base)
+    objective = dict(inference._LSQ)
+    second = inference.least_squares(further)
+    assert inference._LSQ == objective and len(objective) == 1  # no second compile for the further case
+    inference._LSQ.clear()
+    alone = inference.least_squares(further)
+    assert alone == second
+    assert first.values != second.values
+    v = second.values
+    pred, ok = inference.predict_evidence(further, inference.speeds_from(further, v), v["e"], v["mu_frac"],
+                                          v["gamma"])
+    obs = np.array([e.value for e in further.evidence])
+    sigma = np.array([e.sigma for e in further.evidence])
+    assert bool(ok)
+    np.testing.assert_allclose(second.residuals, obs - np.asarray(pred), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(second.q, np.sum(((obs - np.asarray(pred)) / sigma) ** 2), rtol=1e-6, atol=1e-12)
+
+
 def test_draws_do_not_depend_on_the_ci_environment():
     """numpyro drops its progress bar by itself where CI or PYTEST_XDIST_WORKER is set, and with vectorized chains
     its bar's loop draws other numbers; reconstruct's sampler runs without the bar everywhere, so a process

@@ -1421,6 +1421,37 @@ class LeastSquares:
     n_at_minimum: int
 
 
+def _lsq_q(shape, sites, data, x):
+    """Eq. 7's Q at ``x`` (values of ``sites``), ``1e12`` where the impact is inadmissible (pure)."""
+    values = dict(zip(sites, x))
+    pred, ok = predict(shape, data, _speeds(shape, data, values), values["e"], values["mu_frac"], values["gamma"])
+    return jnp.where(ok, jnp.sum(((pred - data["obs"]) / data["sigma"]) ** 2), 1e12)
+
+
+_LSQ = {}
+"""One compiled ``(Q, dQ/dx)`` of :func:`least_squares` per case shape and site list in this process."""
+
+
+def _lsq_objective(shape, sites, data, x):
+    """``(data, x) -> (Q, gradient)``, compiled once per shape (issue 12: the case's numbers are arguments,
+    so a further case of the shape, e.g. a validation fold, reuses it) and, for built-in effects, saved as
+    an exported program so a later process does not trace it again (``_jaxcache.exported``)."""
+    key = (shape, sites)
+    if key not in _LSQ:
+        from .effects import BUILTIN
+
+        def make():
+            return jax.value_and_grad(functools.partial(_lsq_q, shape, sites), argnums=1)
+
+        args = (data, jnp.asarray(x, dtype=jnp.float64))
+        program = (_jaxcache.exported("least_squares", make, args, key, enable_compilation_cache())
+                   if all(effect in BUILTIN for effect in shape.effects) else None)
+        # jit around the loaded program too: L-BFGS-B calls it about 40 times per start, and an unjitted
+        # exported call dispatches through Python each time (3 times slower than the whole fit).
+        _LSQ[key] = jax.jit(program or make())
+    return _LSQ[key]
+
+
 def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     """Minimise ``Q = sum_i w_i (u_i - u_i^data)^2`` over the unknowns (paper, Eq. 7).
 
@@ -1443,31 +1474,28 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     lo = np.array([box[s][0] for s in sites], dtype=float)
     hi = np.array([box[s][1] for s in sites], dtype=float)
     obs = jnp.array([item.value for item in case.evidence])
-    sigma = jnp.array([item.sigma for item in case.evidence])
-
-    def q(x):
-        values = dict(zip(sites, x))
-        pred, ok = predict_evidence(case, speeds_from(case, values), values["e"], values["mu_frac"], values["gamma"])
-        return jnp.where(ok, jnp.sum(((pred - obs) / sigma) ** 2), 1e12)
-
-    q_and_grad = jax.jit(jax.value_and_grad(q))
+    shape = case_shape(case, ())
+    data = jax.tree.map(jnp.asarray, case_data(case))  # on the device once, not at every call
+    q_and_grad = _lsq_objective(shape, tuple(sites), data, lo)
 
     def fun(x):
-        v, g = q_and_grad(jnp.asarray(x))
+        v, g = q_and_grad(data, jnp.asarray(x))
         return float(v), np.nan_to_num(np.asarray(g, dtype=float))
 
     rng = np.random.default_rng(seed)
     margin = 1e-6 * (hi - lo)
     results = []
-    for _ in range(n_starts):
-        x0 = rng.uniform(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo))
-        r = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(lo + margin, hi - margin)))
-        results.append(r)
+    # L-BFGS-B's few-dimensional BLAS calls on one thread: on 2 busy cores OpenBLAS's threads made its own
+    # code (setulb) 3-6 times slower than the whole fit needs (pickup case 1.6-4.1 s -> 0.5-0.6 s, same minima).
+    with one_blas_thread():
+        for _ in range(n_starts):
+            x0 = rng.uniform(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo))
+            results.append(minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(lo + margin, hi - margin))))
     best = min(results, key=lambda r: r.fun)
     tol = max(1e-6, 1e-3 * best.fun)
     at_min = [r for r in results if r.fun <= best.fun + tol]
     values = dict(zip(sites, (float(v) for v in best.x)))
-    pred, _ = predict_evidence(case, speeds_from(case, values), values["e"], values["mu_frac"], values["gamma"])
+    pred, _ = _predict_jit(shape, data, _speeds(shape, data, values), values["e"], values["mu_frac"], values["gamma"])
     ranges = {s: (float(min(r.x[i] for r in at_min)), float(max(r.x[i] for r in at_min)))
               for i, s in enumerate(sites) if s.startswith("speed_")}
     return LeastSquares(values, float(best.fun), tuple(float(v) for v in np.asarray(obs - pred)), ranges,
