@@ -41,8 +41,11 @@ case2 = dataclasses.replace(case, evidence=tuple(dataclasses.replace(e, value=e.
 t0 = time.perf_counter(); rec = reconstruct.reconstruct(case2, progress=False); t_rec = time.perf_counter() - t0
 with tempfile.TemporaryDirectory() as out:
     t0 = time.perf_counter(); report.write_outputs(rec, out, resolved_case={}, command="bench"); t_rep = time.perf_counter() - t0
+# The paper's least squares (Eq. 7) alone, for a third case of the shape (its objective is compiled per shape).
+case3 = dataclasses.replace(case, evidence=tuple(dataclasses.replace(e, value=e.value * 0.99) for e in case.evidence))
+t0 = time.perf_counter(); inference.least_squares(case3, seed=case3.sampler.seed); t_lsq = time.perf_counter() - t0
 print(json.dumps(dict(import_s=t_import, compile_s=first - again, sampling_s=again, ess_bulk=ess, divergences=div,
-                      same_shape_reconstruct_s=t_rec, report_s=t_rep)))
+                      same_shape_reconstruct_s=t_rec, report_s=t_rep, same_shape_least_squares_s=t_lsq)))
 """ % CASE
 
 
@@ -73,7 +76,7 @@ def main():
                       f"sampling {r['sampling_s']:.2f} s, bulk ESS(speed) {r['ess_bulk']:.0f} "
                       f"= {r['ess_bulk'] / r['sampling_s']:.0f} per s, divergences {r['divergences']}; "
                       f"a further case of the same shape in the process: reconstruct {r['same_shape_reconstruct_s']:.1f} s "
-                      f"+ report {r['report_s']:.1f} s")
+                      f"+ report {r['report_s']:.1f} s (its least squares alone {r['same_shape_least_squares_s']:.2f} s)")
 
 
 if __name__ == "__main__":
