@@ -1447,7 +1447,7 @@ def _lsq_objective(shape, sites, data, x):
         program = (_jaxcache.exported("least_squares", make, args, key, enable_compilation_cache())
                    if all(effect in BUILTIN for effect in shape.effects) else None)
         # jit around the loaded program too: L-BFGS-B calls it about 40 times per start, and an unjitted
-        # exported call dispatches through Python each time (3 times slower than the whole fit).
+        # exported call dispatches through Python each time (the pickup case's 24 starts: 7.5 s, jitted 2.0 s).
         _LSQ[key] = jax.jit(program or make())
     return _LSQ[key]
 
@@ -1486,7 +1486,7 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     margin = 1e-6 * (hi - lo)
     results = []
     # L-BFGS-B's few-dimensional BLAS calls on one thread: on 2 busy cores OpenBLAS's threads made its own
-    # code (setulb) 3-6 times slower than the whole fit needs (pickup case 1.6-4.1 s -> 0.5-0.6 s, same minima).
+    # code (setulb) most of the fit's time (pickup case 1.6-4.1 s -> 0.5-0.6 s, the same minima).
     with one_blas_thread():
         for _ in range(n_starts):
             x0 = rng.uniform(lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo))
