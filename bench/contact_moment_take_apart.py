@@ -7,6 +7,8 @@ The mixed-level off-model sweep gave lambda about 10 % low (all ten PITs above 0
 ``synthetic._draw_test_off`` in this process (so it runs serially; start one process per core with
 other seeds) and prints one JSON line per database: kept, covered, the size and the truth's PIT.
 The extra draw shifts the random stream, so the databases are not the sweep's seed for seed.
+Session 29: ten more databases (seeds 10-19) gave lambda high, and over 20 the default's PITs are
+consistent with uniform (docs/criticism.md "Session 29"), so this contrast showed no cause.
 """
 
 import json

@@ -849,9 +849,9 @@ def _chain_start(mcmc, keys, data, init_params, inverse_mass_matrix):
 START_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
 """XLA options of the chains' start program: it runs once per case, so LLVM's optimisation passes cost more
 than they save (the pickup case's start compiled in 5.7 s instead of 10.9 s and ran in 2 ms instead of 1 ms,
-measured beside a sweep). Its gradients and energies round differently from the optimised program's (1e-14 relative; the positions are
-the same), so the chains are the same in distribution, not in bits; tests/test_reconstruct.py holds the start
-to numpyro's eager one at 1e-9."""
+measured beside a sweep). Its gradients and energies round differently from the optimised program's (1e-14
+relative; the positions are the same), so the chains are the same in distribution, not in bits;
+tests/test_reconstruct.py holds the start to numpyro's eager one at 1e-9."""
 
 
 def _start_program(mcmc, args):
@@ -885,14 +885,21 @@ def _started_kernel(mcmc, start_args):
 
 
 def _exported(mcmc, name, make, args, *, compiler_options=None):
-    """``_jaxcache.exported`` for a build_mcmc sampler's shape; None where a user's effect file is traced into it
-    (not part of the package, so not in the saved program's key): then the caller jits in every process."""
+    """:func:`_shape_exported` for a build_mcmc sampler (its shape and cache folder)."""
+    return _shape_exported(name, make, args, getattr(mcmc, "shape", None), getattr(mcmc, "cache_folder", None),
+                           compiler_options=compiler_options)
+
+
+def _shape_exported(name, make, args, shape, folder, *, key=None, compiler_options=None):
+    """``_jaxcache.exported`` keyed by a case shape (or ``key``, which holds it); None where there is no shape
+    or a user's effect file is traced into it (not part of the package, so not in the saved program's key):
+    then the caller jits in every process."""
     from .effects import BUILTIN
 
-    shape = getattr(mcmc, "shape", None)
     if shape is None or not all(effect in BUILTIN for effect in shape.effects):
         return None
-    return _jaxcache.exported(name, make, args, shape, mcmc.cache_folder, compiler_options=compiler_options)
+    return _jaxcache.exported(name, make, args, shape if key is None else key, folder,
+                              compiler_options=compiler_options)
 
 
 def run_sequential_loop(mcmc, rng_key, data, init_params=None, *, warmup=False, extra_fields=(), show_progress=True,
@@ -1438,14 +1445,13 @@ def _lsq_objective(shape, sites, data, x):
     an exported program so a later process does not trace it again (``_jaxcache.exported``)."""
     key = (shape, sites)
     if key not in _LSQ:
-        from .effects import BUILTIN
+        folder = enable_compilation_cache()  # also when least squares runs alone, and for a user's effect
 
         def make():
             return jax.value_and_grad(functools.partial(_lsq_q, shape, sites), argnums=1)
 
         args = (data, jnp.asarray(x, dtype=jnp.float64))
-        program = (_jaxcache.exported("least_squares", make, args, key, enable_compilation_cache())
-                   if all(effect in BUILTIN for effect in shape.effects) else None)
+        program = _shape_exported("least_squares", make, args, shape, folder, key=key)
         # jit around the loaded program too: L-BFGS-B calls it about 40 times per start, and an unjitted
         # exported call dispatches through Python each time (the pickup case's 24 starts: 7.5 s, jitted 2.0 s).
         _LSQ[key] = jax.jit(program or make())
@@ -1473,7 +1479,6 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
             box[site_name(v)] = (v.speed.prior_low, v.speed.prior_high)
     lo = np.array([box[s][0] for s in sites], dtype=float)
     hi = np.array([box[s][1] for s in sites], dtype=float)
-    obs = jnp.array([item.value for item in case.evidence])
     shape = case_shape(case, ())
     data = jax.tree.map(jnp.asarray, case_data(case))  # on the device once, not at every call
     q_and_grad = _lsq_objective(shape, tuple(sites), data, lo)
@@ -1498,5 +1503,5 @@ def least_squares(case, *, bounds=None, n_starts=24, seed=0):
     pred, _ = _predict_jit(shape, data, _speeds(shape, data, values), values["e"], values["mu_frac"], values["gamma"])
     ranges = {s: (float(min(r.x[i] for r in at_min)), float(max(r.x[i] for r in at_min)))
               for i, s in enumerate(sites) if s.startswith("speed_")}
-    return LeastSquares(values, float(best.fun), tuple(float(v) for v in np.asarray(obs - pred)), ranges,
+    return LeastSquares(values, float(best.fun), tuple(float(v) for v in np.asarray(data["obs"] - pred)), ranges,
                         n_starts, len(at_min))
