@@ -82,8 +82,67 @@ def test_a_group_discrepancy_has_each_groups_scale_and_needs_every_group(records
                                          r"'group'"):
         C.prepare(open_records, C.Settings(discrepancy="group"))
     C.prepare(open_records, C.Settings(discrepancy="channel"))  # one per channel needs no group
-    with pytest.raises(InputError, match=r"discrepancy: expected one of \('', 'channel', 'group'\), got 'test'"):
+    with pytest.raises(InputError, match=r"discrepancy: expected one of \('', 'channel', 'group', 'scale'\), got 'test'"):
         C.prepare(records, C.Settings(discrepancy="test"))
+
+
+def test_a_noise_scale_multiplies_each_measured_channels_sigma(records):
+    data, _ = C.prepare(records, C.Settings(discrepancy="scale"))
+    assert "tau_scale" not in data
+    measured = (data["mask"] > 0).any(0)
+    np.testing.assert_array_equal(data["noise_scale_on"], measured.astype(float))
+    assert 0 < measured.sum() < len(I.CHANNELS)  # "mixed": no gyro or accelerometer
+    np.testing.assert_array_equal(data["noise_scale_sd"], C.NOISE_SCALE_SD)
+    s = np.linspace(0.7, 1.5, len(I.CHANNELS))
+    wide = C.with_scale(data, s)["sigma"]
+    np.testing.assert_allclose(wide[:, measured], data["sigma"][:, measured] * s[measured], rtol=1e-15)
+    np.testing.assert_array_equal(wide[:, ~measured], data["sigma"][:, ~measured])
+    draws = C.with_scale(dict(data, sigma=data["sigma"][None]), np.stack([s, 1 / s]))["sigma"]  # a draw axis
+    assert draws.shape == (2,) + data["sigma"].shape
+    np.testing.assert_allclose(draws[1][:, measured], data["sigma"][:, measured] / s[measured], rtol=1e-15)
+
+
+def test_criticism_uses_each_draws_noise_scale_as_the_model_does(records):
+    """With ``discrepancy="scale"``, criticise's log likelihood is the Normal with sd sigma times each draw's
+    noise scale, the model's likelihood (``_loglik_fn`` on :func:`check.with_scale`'s data); the scale is
+    diagnosed and summarised where a test measures its channel."""
+    data, _ = C.prepare(records, C.Settings(discrepancy="scale"))
+    samples = prior_draws(data, C.TEST_SITES + ("noise_scale",))
+    assert samples["noise_scale"].shape == (2, 30, len(I.CHANNELS))
+    fit = C.criticise(data, (), samples)
+    flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
+    m = data["mask"] > 0
+    for s in (0, 17, 59):
+        mu_ns = 1.0 - (1.0 - C.MU_NS_LOW) * flat["mu_ns_u"][s]
+        phi = C.local_params(flat["phi_z"][s], data["phi_nom"], data["phi_sd"])
+        d = C.local_params(flat["d_z"][s], data["d_nom"], data["d_sd"])
+        total = C._loglik_fn(())(C.with_scale(data, flat["noise_scale"][s]), flat["e"][s], flat["mu_frac"][s], mu_ns,
+                                 phi, flat["k"][s], d, {})
+        assert fit.loglik[s].sum() == pytest.approx(float(total), rel=1e-10)
+        factor = np.where(data["noise_scale_on"] > 0, flat["noise_scale"][s], 1.0)
+        by_hand = stats.norm(fit.pred[s][m], (data["sigma"] * factor)[m]).logpdf(data["obs"][m]).sum()
+        assert fit.loglik[s].sum() == pytest.approx(by_hand, rel=1e-10)
+    assert "noise_scale" in fit.diagnostics["max_r_hat"]
+    summary = C.discrepancy_summary(fit, data)
+    assert set(summary) == {c for c, on in zip(I.CHANNELS, data["noise_scale_on"]) if on}
+    j = I.CHANNELS.index("video_vy")
+    assert summary["video_vy"]["median"] == pytest.approx(np.median(flat["noise_scale"][:, j]))
+
+
+def test_score_tests_take_the_fits_median_noise_scale(records):
+    from bayes_sideswipe import effects as E
+
+    data, _ = C.prepare(records, C.Settings(discrepancy="scale"))
+    samples = prior_draws(data, C.TEST_SITES + ("noise_scale",))
+    fit = C.criticise(data, (), samples)
+    median = np.median(samples["noise_scale"].reshape(-1, len(I.CHANNELS)), 0)
+    cands = E.load_effects(["contact_moment", "tire_impulse"])
+    by_hand = dict(data, sigma=data["sigma"] * np.where(data["noise_scale_on"] > 0, median, 1.0))
+    got = {r["effect"]: r["lm"] for r in C.score_tests(fit, data, cands)}
+    plain = C.criticise(data, (), {k: v for k, v in samples.items() if k != "noise_scale"})
+    want = {r["effect"]: r["lm"] for r in C.score_tests(plain, by_hand, cands)}
+    assert got == pytest.approx(want, rel=1e-12)
+    assert got != pytest.approx({r["effect"]: r["lm"] for r in C.score_tests(plain, data, cands)}, rel=1e-3)
 
 
 def test_score_tests_take_the_fits_median_discrepancy(records):

@@ -52,6 +52,9 @@ CHANNEL_DF = 5.0  # degrees of freedom of channels="student" (sd = the stated si
 # times its stated sigma (a lost marker, a wrong frame), else Normal with its sigma (ContaminatedNormal)
 OUTLIER_P = 0.05
 OUTLIER_SCALE = 4.0
+# discrepancy="scale": each channel's sigma times a learned factor s shared by the tests (true noise sd /
+# stated sigma), s ~ LogNormal(0, NOISE_SCALE_SD): 95 % prior in [0.61, 1.63]
+NOISE_SCALE_SD = 0.25
 
 
 @dataclass(frozen=True)
@@ -76,13 +79,14 @@ class Settings:
     # (Student-t, CHANNEL_DF degrees of freedom, sd sigma: an outlying test costs less; channel_scale) or
     # "outlier" (Normal with sd sigma, or with probability OUTLIER_P a gross error; ContaminatedNormal)
     discrepancy: str = ""  # a learned extra sd added to each sigma in quadrature (model, with_tau): "" none,
-    # "channel" one per channel shared by the tests, "group" one per channel and group (DISCREPANCIES)
+    # "channel" one per channel shared by the tests, "group" one per channel and group (DISCREPANCIES);
+    # or "scale": each channel's sigma times a learned factor shared by the tests (with_scale)
 
 
 POPULATIONS = ("fixed", "learned", "bernstein")
 E_PRIORS = ("weak", "group", "learned", "bernstein")
 CHANNELS = ("normal", "student", "outlier")
-DISCREPANCIES = ("", "channel", "group")
+DISCREPANCIES = ("", "channel", "group", "scale")
 OPEN_GROUP = "open"  # the group label of a record without one (a per-test mixture; see prepare)
 
 
@@ -159,7 +163,11 @@ def prepare(records, settings=Settings(), *, source="<tests>"):
     if settings.discrepancy == "group" and open_group.any():  # the likelihood would depend on the unknown group
         raise InputError(f"{missing}, and discrepancy 'group' takes each test's discrepancy from its group: give "
                          "their group, or use discrepancy 'channel'")
-    if settings.discrepancy:  # its presence adds the tau site (model) and widens sigma wherever it is used
+    if settings.discrepancy == "scale":  # its presence adds the noise_scale site (model; with_scale)
+        measured = (np.asarray(arrays["mask"]) > 0).any(0)
+        model_data["noise_scale_sd"] = np.full(measured.shape, NOISE_SCALE_SD)
+        model_data["noise_scale_on"] = measured.astype(float)
+    elif settings.discrepancy:  # its presence adds the tau site (model) and widens sigma wherever it is used
         rows = gidx if settings.discrepancy == "group" else None
         model_data["tau_scale"], model_data["tau_on"] = discrepancy_scale(arrays["sigma"], arrays["mask"], rows)
         if rows is not None:
@@ -270,7 +278,8 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     population is learned too: ``"learned"`` a Beta (:func:`_learned_e`), ``"bernstein"`` a Bernstein
     mixture (:func:`_bernstein_e`); the ``e_prior`` of the same name. With ``data["tau_scale"]``
     (``Settings.discrepancy``) a site ``tau`` (HalfNormal, per channel or per group and channel) widens
-    every sigma in quadrature (:func:`with_tau`).
+    every sigma in quadrature (:func:`with_tau`); with ``data["noise_scale_sd"]`` (``discrepancy="scale"``) a
+    site ``noise_scale`` (LogNormal, per channel) multiplies every sigma (:func:`with_scale`).
     """
     import jax.numpy as jnp
     import numpyro
@@ -281,6 +290,8 @@ def model(data, effects=(), population="fixed", mixture=False, learn_e=None):
     flat = {f"{x.name}.{p.name}": numpyro.sample(f"{x.name}.{p.name}", p.prior) for x in effects for p in x.params}
     if "tau_scale" in data:  # Settings.discrepancy: an extra sd per channel (and group), shared by the tests
         data = with_tau(data, numpyro.sample("tau", dist.HalfNormal(data["tau_scale"])))
+    if "noise_scale_sd" in data:  # discrepancy="scale": each channel's sigma times a factor shared by the tests
+        data = with_scale(data, numpyro.sample("noise_scale", dist.LogNormal(0.0, data["noise_scale_sd"])))
     n = data["obs"].shape[0]
     loc, sd, lo, hi = K_PRIOR
     learned = population in ("learned", "bernstein")
@@ -399,12 +410,33 @@ def with_tau(data, tau):
     return dict(data, sigma=(data["sigma"] ** 2 + t**2) ** 0.5)
 
 
+def with_scale(data, s):
+    """``data`` with each measured channel's sigma times its noise scale ``s`` (C,), or (S, C) with a draw axis
+    (sigma then (S, n, C)); a channel no test measures keeps its stated sigma. numpy or jax.
+
+    ``discrepancy="scale"`` (issue 11): the sigmas a record states may be off by a factor per instrument
+    (the off-model suite's true noise is 0.8-1.2 times the stated); unlike tau in quadrature, a factor
+    near 1 has no boundary to mix at and leaves a small sigma small.
+    """
+    s = 1.0 + data["noise_scale_on"] * (s - 1.0)
+    return dict(data, sigma=data["sigma"] * s[..., None, :])
+
+
+def with_discrepancy(data, draws):
+    """``data`` with the sigmas of its learned discrepancy at ``draws`` (sites with or without a leading draw
+    axis): :func:`with_tau` or :func:`with_scale`; ``data`` itself without one."""
+    if "tau" in draws:
+        return with_tau(data, draws["tau"])
+    if "noise_scale" in draws:
+        return with_scale(data, draws["noise_scale"])
+    return data
+
+
 def at_tau(data, samples):
     """``data`` at the fit's median discrepancy (the score tests' sigma); ``data`` itself without one."""
-    if "tau" not in samples:
-        return data
-    tau = np.asarray(samples["tau"])
-    return with_tau(data, np.median(tau.reshape((-1,) + tau.shape[2:]), 0))
+    medians = {k: np.median(np.reshape(samples[k], (-1,) + np.shape(samples[k])[2:]), 0)
+               for k in ("tau", "noise_scale") if k in samples}
+    return with_discrepancy(data, medians)
 
 
 GROUP_NAMES = ("sideswipe", "non_sideswipe")  # the rows of a per-group discrepancy (discrepancy_scale)
@@ -412,7 +444,13 @@ GROUP_NAMES = ("sideswipe", "non_sideswipe")  # the rows of a per-group discrepa
 
 def discrepancy_summary(fit_, data):
     """Each measured channel's discrepancy tau (median, 90 % interval, prior scale; SI), or None without one;
-    per group, keys ``"<group> <channel>"``."""
+    per group, keys ``"<group> <channel>"``; with ``discrepancy="scale"`` each channel's noise scale (median,
+    90 % interval, prior sd of its log)."""
+    if "noise_scale" in fit_.samples:
+        s = np.asarray(fit_.samples["noise_scale"]).reshape(-1, len(I.CHANNELS))
+        return {c: {"median": float(np.median(s[:, j])), "eti90": [float(q) for q in np.quantile(s[:, j], [0.05, 0.95])],
+                    "prior_sd_log": float(data["noise_scale_sd"][j])}
+                for j, c in enumerate(I.CHANNELS) if data["noise_scale_on"][j] > 0}
     if "tau" not in fit_.samples:
         return None
     tau = np.asarray(fit_.samples["tau"])
@@ -925,7 +963,7 @@ def criticise(data, effects, samples, diverging=0):
         law = ContaminatedNormal(*np.asarray(data["channel_outlier"]))
     else:
         law = stats.norm()
-    scale = channel_scale(with_tau(data, flat["tau"]) if "tau" in flat else dict(data, sigma=sigma[None]))
+    scale = channel_scale(with_discrepancy(dict(data, sigma=sigma[None]), flat))
     ts = (obs[None] - pred) / scale
     ll_c = np.where(mask[None], law.logpdf(ts) - np.log(scale), 0.0)
     loglik = ll_c.sum(-1)  # (S, n)
@@ -959,6 +997,8 @@ def criticise(data, effects, samples, diverging=0):
     diagnosed = {k: samples[k] for k in sites}
     if "tau" in samples:  # a channel no test measures has a prior-only tau (its sigma is not widened)
         diagnosed["tau"] = samples["tau"][..., np.asarray(data["tau_on"]) > 0]
+    if "noise_scale" in samples:  # likewise its noise scale
+        diagnosed["noise_scale"] = samples["noise_scale"][..., np.asarray(data["noise_scale_on"]) > 0]
     summ = summary(diagnosed, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}

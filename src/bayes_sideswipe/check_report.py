@@ -65,7 +65,12 @@ def to_json(report):
 
 
 def _tau_text(taus):
-    """One line of the discrepancy's extra sd per channel or group and channel (check.discrepancy_summary), SI."""
+    """One line of the discrepancy's extra sd per channel or group and channel (check.discrepancy_summary), SI;
+    or of each channel's noise scale (``discrepancy="scale"``)."""
+    if any("prior_sd_log" in t for t in taus.values()):
+        return ("sigma times a noise scale, median [90 %] (prior sd of its log): "
+                + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] ({t['prior_sd_log']:.3g})"
+                            for c, t in taus.items()))
     return ("extra sd, median [90 %] (prior scale): "
             + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] ({t['prior_scale']:.3g})"
                         for c, t in taus.items()))
@@ -322,10 +327,11 @@ def add_cli_arguments(p):
                    help="each measured value about its prediction: Normal with its sigma (default), Student-t "
                         "(5 df) with that sd, heavier-tailed so one outlying test weighs less, or 'outlier': Normal "
                         "except that 5 %% of values may be gross errors of 4 sigma")
-    p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group"),
+    p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group", "scale"),
                    help="learn a model discrepancy: an extra sd added to each sigma in quadrature, one per channel "
                         "shared by the tests (bare flag or 'channel') or one per channel and group ('group'); "
-                        "HalfNormal prior, scale the median sigma of what it acts on")
+                        "HalfNormal prior, scale the median sigma of what it acts on; or 'scale': each channel's "
+                        "sigma times a factor shared by the tests (LogNormal(0, 0.25) prior), for sigmas misstated")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-unreliable", action="store_true", help="exit 0 even when sampler diagnostics fail")
     p.set_defaults(func=run_cli)

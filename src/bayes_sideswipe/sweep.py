@@ -254,9 +254,9 @@ def add_cli_arguments(p):
     p.add_argument("--channels", choices=("normal", "student", "outlier"), default="normal",
                    help="check's channel law: Normal (default), Student-t with 5 df, or Normal with 5 %% gross "
                         "errors of 4 sigma (outlier) (check.Settings.channels)")
-    p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group"),
+    p.add_argument("--discrepancy", nargs="?", const="channel", default="", choices=("channel", "group", "scale"),
                    help="check learns an extra sd per channel (bare flag or 'channel') or per channel and group "
-                        "(check.Settings.discrepancy)")
+                        "('group'), or a factor on each channel's sigma ('scale') (check.Settings.discrepancy)")
     p.add_argument("--out", metavar="CSV", help="write every run's row here (atomically; timings included)")
     add_executor_arguments(p)  # one database per task
     p.set_defaults(func=run_cli)
