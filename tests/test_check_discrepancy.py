@@ -1,5 +1,6 @@
 """check's model discrepancy (``Settings.discrepancy``; issue 11): an extra sd per channel (or per channel and
-group), learned, added to each sigma in quadrature in the model, the criticism and the score tests."""
+group), learned, added to each sigma in quadrature in the model, the criticism and the score tests; or
+(``"scale"``) a learned factor on each channel's sigma."""
 
 import numpy as np
 import pytest
@@ -102,14 +103,20 @@ def test_a_noise_scale_multiplies_each_measured_channels_sigma(records):
     np.testing.assert_allclose(draws[1][:, measured], data["sigma"][:, measured] / s[measured], rtol=1e-15)
 
 
-def test_criticism_uses_each_draws_noise_scale_as_the_model_does(records):
+@pytest.fixture(scope="module")
+def scale_draws(records):
+    """Prior draws standing in for a posterior of the noise-scale model, and their criticism."""
+    data, _ = C.prepare(records, C.Settings(discrepancy="scale"))
+    samples = prior_draws(data, C.TEST_SITES + ("noise_scale",))
+    return data, samples, C.criticise(data, (), samples)
+
+
+def test_criticism_uses_each_draws_noise_scale_as_the_model_does(scale_draws):
     """With ``discrepancy="scale"``, criticise's log likelihood is the Normal with sd sigma times each draw's
     noise scale, the model's likelihood (``_loglik_fn`` on :func:`check.with_scale`'s data); the scale is
     diagnosed and summarised where a test measures its channel."""
-    data, _ = C.prepare(records, C.Settings(discrepancy="scale"))
-    samples = prior_draws(data, C.TEST_SITES + ("noise_scale",))
+    data, samples, fit = scale_draws
     assert samples["noise_scale"].shape == (2, 30, len(I.CHANNELS))
-    fit = C.criticise(data, (), samples)
     flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in samples.items()}
     m = data["mask"] > 0
     for s in (0, 17, 59):
@@ -129,12 +136,10 @@ def test_criticism_uses_each_draws_noise_scale_as_the_model_does(records):
     assert summary["video_vy"]["median"] == pytest.approx(np.median(flat["noise_scale"][:, j]))
 
 
-def test_score_tests_take_the_fits_median_noise_scale(records):
+def test_score_tests_take_the_fits_median_noise_scale(scale_draws):
     from bayes_sideswipe import effects as E
 
-    data, _ = C.prepare(records, C.Settings(discrepancy="scale"))
-    samples = prior_draws(data, C.TEST_SITES + ("noise_scale",))
-    fit = C.criticise(data, (), samples)
+    data, samples, fit = scale_draws
     median = np.median(samples["noise_scale"].reshape(-1, len(I.CHANNELS)), 0)
     cands = E.load_effects(["contact_moment", "tire_impulse"])
     by_hand = dict(data, sigma=data["sigma"] * np.where(data["noise_scale_on"] > 0, median, 1.0))
@@ -181,4 +186,27 @@ def test_an_unstated_noise_on_one_channel_is_learned_as_that_channels_discrepanc
     assert lo <= 0.4 <= hi and lo > 0.2, taus["video_vy"]
     others = [t["median"] / t["prior_scale"] for c, t in taus.items() if c != "video_vy"]
     assert max(others) < taus["video_vy"]["median"] / taus["video_vy"]["prior_scale"] / 2, taus
+    assert C.verdict(fit, meta)["by_channel"]["video_vy"] <= 2
+
+
+@pytest.mark.slow
+def test_a_misstated_sigma_is_learned_as_that_channels_noise_scale():
+    """Off-model tests (synthetic nuisance "off": every instrument's true noise already 0.8-1.2 times its
+    stated sigma, unknown to the fit) whose video vy noise is made 1.6 times its stated sigma: the fitted
+    noise scale of vy covers 1.6 and exceeds 1, and no other channel's median is as large."""
+    from bayes_sideswipe import synthetic
+
+    records, truth = synthetic.generate(24, seed=11, nuisance="off", level="full")
+    rng = np.random.default_rng(4)
+    already = truth["sigma_scale"]["video"]  # the generator's own factor on the video noise
+    extra = records.sigma_vy * np.sqrt(1.6**2 - already**2)
+    records = records.assign(vy_post=records.vy_post + extra * rng.standard_normal(len(records)))
+    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy="scale")
+    data, meta = C.prepare(records, settings)
+    fit = C.fit(data, (), settings)
+    assert not C.diagnostics_problems(fit), C.diagnostics_problems(fit)
+    scales = C.discrepancy_summary(fit, data)
+    lo, hi = scales["video_vy"]["eti90"]
+    assert lo <= 1.6 <= hi and lo > 1.0, scales["video_vy"]
+    assert max(s["median"] for c, s in scales.items() if c != "video_vy") < scales["video_vy"]["median"], scales
     assert C.verdict(fit, meta)["by_channel"]["video_vy"] <= 2

@@ -416,7 +416,8 @@ def with_scale(data, s):
 
     ``discrepancy="scale"`` (issue 11): the sigmas a record states may be off by a factor per instrument
     (the off-model suite's true noise is 0.8-1.2 times the stated); unlike tau in quadrature, a factor
-    near 1 has no boundary to mix at and leaves a small sigma small.
+    near 1 has no boundary to mix at and leaves a small sigma small. Off by default: on the off-model
+    controls it kept a spurious effect in 14 of 40 and failed the gate in 10 (docs/criticism.md, session 30).
     """
     s = 1.0 + data["noise_scale_on"] * (s - 1.0)
     return dict(data, sigma=data["sigma"] * s[..., None, :])
@@ -448,7 +449,8 @@ def discrepancy_summary(fit_, data):
     90 % interval, prior sd of its log)."""
     if "noise_scale" in fit_.samples:
         s = np.asarray(fit_.samples["noise_scale"]).reshape(-1, len(I.CHANNELS))
-        return {c: {"median": float(np.median(s[:, j])), "eti90": [float(q) for q in np.quantile(s[:, j], [0.05, 0.95])],
+        return {c: {"median": float(np.median(s[:, j])),
+                    "eti90": [float(q) for q in np.quantile(s[:, j], [0.05, 0.95])],
                     "prior_sd_log": float(data["noise_scale_sd"][j])}
                 for j, c in enumerate(I.CHANNELS) if data["noise_scale_on"][j] > 0}
     if "tau" not in fit_.samples:

@@ -69,8 +69,8 @@ def _tau_text(taus):
     or of each channel's noise scale (``discrepancy="scale"``)."""
     if any("prior_sd_log" in t for t in taus.values()):
         return ("sigma times a noise scale, median [90 %] (prior sd of its log): "
-                + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] ({t['prior_sd_log']:.3g})"
-                            for c, t in taus.items()))
+                + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] "
+                            f"({t['prior_sd_log']:.3g})" for c, t in taus.items()))
     return ("extra sd, median [90 %] (prior scale): "
             + "; ".join(f"{c} {t['median']:.3g} [{t['eti90'][0]:.3g}, {t['eti90'][1]:.3g}] ({t['prior_scale']:.3g})"
                         for c, t in taus.items()))
