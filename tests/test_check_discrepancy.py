@@ -166,6 +166,15 @@ def test_score_tests_take_the_fits_median_discrepancy(records):
     assert got != pytest.approx({r["effect"]: r["lm"] for r in C.score_tests(plain, data, cands)}, rel=1e-3)
 
 
+def _fit_base(records, truth, discrepancy):
+    """The base model with ``discrepancy`` fitted to ``records`` (4 x (300 + 400)); its diagnostics must pass."""
+    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy=discrepancy)
+    data, meta = C.prepare(records, settings)
+    fit = C.fit(data, (), settings)
+    assert not C.diagnostics_problems(fit), C.diagnostics_problems(fit)
+    return data, meta, fit
+
+
 @pytest.mark.slow
 def test_an_unstated_noise_on_one_channel_is_learned_as_that_channels_discrepancy():
     """Off-model tests (synthetic nuisance "off") whose video vy carries an extra error of sd 0.4 m/s that no
@@ -177,10 +186,7 @@ def test_an_unstated_noise_on_one_channel_is_learned_as_that_channels_discrepanc
     records, truth = synthetic.generate(16, seed=11, nuisance="off", level="full")
     rng = np.random.default_rng(4)
     records = records.assign(vy_post=records.vy_post + rng.normal(0.0, 0.4, len(records)))
-    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy="channel")
-    data, meta = C.prepare(records, settings)
-    fit = C.fit(data, (), settings)
-    assert not C.diagnostics_problems(fit), C.diagnostics_problems(fit)
+    data, meta, fit = _fit_base(records, truth, "channel")
     taus = C.discrepancy_summary(fit, data)
     lo, hi = taus["video_vy"]["eti90"]
     assert lo <= 0.4 <= hi and lo > 0.2, taus["video_vy"]
@@ -201,10 +207,7 @@ def test_a_misstated_sigma_is_learned_as_that_channels_noise_scale():
     already = truth["sigma_scale"]["video"]  # the generator's own factor on the video noise
     extra = records.sigma_vy * np.sqrt(1.6**2 - already**2)
     records = records.assign(vy_post=records.vy_post + extra * rng.standard_normal(len(records)))
-    settings = C.Settings(phi_prior_sd=truth["phi_prior_sd"], chains=4, warmup=300, draws=400, discrepancy="scale")
-    data, meta = C.prepare(records, settings)
-    fit = C.fit(data, (), settings)
-    assert not C.diagnostics_problems(fit), C.diagnostics_problems(fit)
+    data, meta, fit = _fit_base(records, truth, "scale")
     scales = C.discrepancy_summary(fit, data)
     lo, hi = scales["video_vy"]["eti90"]
     assert lo <= 1.6 <= hi and lo > 1.0, scales["video_vy"]
