@@ -433,7 +433,7 @@ def with_discrepancy(data, draws):
     return data
 
 
-def at_tau(data, samples):
+def at_discrepancy(data, samples):
     """``data`` at the fit's median discrepancy (the score tests' sigma); ``data`` itself without one."""
     medians = {k: np.median(np.reshape(samples[k], (-1,) + np.shape(samples[k])[2:]), 0)
                for k in ("tau", "noise_scale") if k in samples}
@@ -449,9 +449,7 @@ def discrepancy_summary(fit_, data):
     90 % interval, prior sd of its log)."""
     if "noise_scale" in fit_.samples:
         s = np.asarray(fit_.samples["noise_scale"]).reshape(-1, len(I.CHANNELS))
-        return {c: {"median": float(np.median(s[:, j])),
-                    "eti90": [float(q) for q in np.quantile(s[:, j], [0.05, 0.95])],
-                    "prior_sd_log": float(data["noise_scale_sd"][j])}
+        return {c: {**_median_eti90(s[:, j]), "prior_sd_log": float(data["noise_scale_sd"][j])}
                 for j, c in enumerate(I.CHANNELS) if data["noise_scale_on"][j] > 0}
     if "tau" not in fit_.samples:
         return None
@@ -466,9 +464,12 @@ def discrepancy_summary(fit_, data):
             if on[g, j] > 0:
                 t = tau[:, g, j]
                 out[c if "tau_rows" not in data else f"{GROUP_NAMES[g]} {c}"] = {
-                    "median": float(np.median(t)), "eti90": [float(q) for q in np.quantile(t, [0.05, 0.95])],
-                    "prior_scale": float(scale[g, j])}
+                    **_median_eti90(t), "prior_scale": float(scale[g, j])}
     return out
+
+
+def _median_eti90(draws):
+    return {"median": float(np.median(draws)), "eti90": [float(q) for q in np.quantile(draws, [0.05, 0.95])]}
 
 
 def channel_scale(data):
@@ -997,10 +998,9 @@ def criticise(data, effects, samples, diverging=0):
     # phi_z, d_z: prior-only where phi or d is fixed; sideswipe_z: a group drawn from the (diagnosed) continuous sites
     sites = [k for k in samples if k not in ("phi_z", "d_z", "sideswipe_z", "sideswipe_p")]
     diagnosed = {k: samples[k] for k in sites}
-    if "tau" in samples:  # a channel no test measures has a prior-only tau (its sigma is not widened)
-        diagnosed["tau"] = samples["tau"][..., np.asarray(data["tau_on"]) > 0]
-    if "noise_scale" in samples:  # likewise its noise scale
-        diagnosed["noise_scale"] = samples["noise_scale"][..., np.asarray(data["noise_scale_on"]) > 0]
+    for site in ("tau", "noise_scale"):  # a channel no test measures has a prior-only one (its sigma is unchanged)
+        if site in samples:
+            diagnosed[site] = samples[site][..., np.asarray(data[f"{site}_on"]) > 0]
     summ = summary(diagnosed, group_by_chain=True)
     rhat = {k: float(np.nanmax(summ[k]["r_hat"])) for k in sites}
     ess = {k: float(np.nanmin(summ[k]["n_eff"])) for k in sites}
@@ -1246,7 +1246,7 @@ def score_tests(fit_, data, candidates):
     """Rank candidate effects by the score (LM) test at their null value; returns a list of dicts, best first."""
     from scipy.stats import chi2
 
-    data = at_tau(data, fit_.samples)  # with a discrepancy, the channels' sd at its posterior median
+    data = at_discrepancy(data, fit_.samples)  # with a discrepancy, the channels' sd at its posterior median
     theta, current = _point(fit_, data)
     prec = _prior_precision(data, fit_.samples)
     rows = []
